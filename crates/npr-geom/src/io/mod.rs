@@ -1,0 +1,3 @@
+//! Mesh file I/O: Wavefront OBJ and glTF 2.0 (`.gltf`, `.glb`).
+
+pub mod obj;
