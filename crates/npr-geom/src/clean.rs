@@ -126,7 +126,9 @@ impl CleanMap {
                 self.old_to_new.len()
             )));
         }
-        if !Arc::ptr_eq(pose.face_list(), &self.original_faces) && pose.faces() != &self.original_faces[..] {
+        if !Arc::ptr_eq(pose.face_list(), &self.original_faces)
+            && pose.faces() != &self.original_faces[..]
+        {
             return Err(mismatch("a different face list".into()));
         }
         let positions = self
@@ -157,7 +159,11 @@ pub fn clean(mesh: &TriMesh, options: &CleanOptions) -> Result<CleanedMesh> {
 
     let tolerance = options.weld_tolerance * mesh.bounding_box().diagonal();
     let rep = weld_representatives(positions, tolerance);
-    summary.welded_vertices = rep.iter().enumerate().filter(|&(i, &r)| r as usize != i).count();
+    summary.welded_vertices = rep
+        .iter()
+        .enumerate()
+        .filter(|&(i, &r)| r as usize != i)
+        .count();
 
     // Faces on representatives, without degenerate or repeated ones.
     let mut seen: HashSet<[u32; 3]> = HashSet::with_capacity(mesh.face_count());
@@ -195,7 +201,10 @@ pub fn clean(mesh: &TriMesh, options: &CleanOptions) -> Result<CleanedMesh> {
     }
 
     let mut used = vec![false; n];
-    faces.iter().flatten().for_each(|&v| used[v as usize] = true);
+    faces
+        .iter()
+        .flatten()
+        .for_each(|&v| used[v as usize] = true);
     let mut old_to_new = vec![None; n];
     let mut new_to_old = Vec::new();
     for v in 0..n {
@@ -210,9 +219,7 @@ pub fn clean(mesh: &TriMesh, options: &CleanOptions) -> Result<CleanedMesh> {
         }
     }
     // Welded vertices are counted once, as welded, even when their representative went too.
-    summary.unreferenced_vertices = (0..n)
-        .filter(|&v| rep[v] as usize == v && !used[v])
-        .count();
+    summary.unreferenced_vertices = (0..n).filter(|&v| rep[v] as usize == v && !used[v]).count();
 
     if faces.is_empty() {
         return Err(GeomError::EmptyMesh {
@@ -267,7 +274,14 @@ mod tests {
 
     #[test]
     fn removes_each_defect_and_reports_it() {
-        let c = clean(&messy(), &CleanOptions { keep_largest_component: true, ..Default::default() }).unwrap();
+        let c = clean(
+            &messy(),
+            &CleanOptions {
+                keep_largest_component: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert_eq!(
             c.summary,
             CleanSummary {
@@ -292,7 +306,10 @@ mod tests {
         let opts = CleanOptions::default();
         let c = clean(&m, &opts).unwrap();
         let pose = m
-            .with_positions("pose", m.positions().iter().map(|p| *p * 2.0 + DVec3::Z).collect())
+            .with_positions(
+                "pose",
+                m.positions().iter().map(|p| *p * 2.0 + DVec3::Z).collect(),
+            )
             .unwrap();
         let cp = c.map.apply(&pose).unwrap();
         assert!(Arc::ptr_eq(cp.face_list(), c.mesh.face_list()));
@@ -302,7 +319,11 @@ mod tests {
         let again = clean(&c.mesh, &opts).unwrap();
         assert!(again.summary.is_unchanged());
         assert_eq!(again.mesh.faces(), c.mesh.faces());
-        let other = TriMesh::new("o", vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]).unwrap();
-        assert!(matches!(c.map.apply(&other), Err(GeomError::ConnectivityMismatch { .. })));
+        let other =
+            TriMesh::new("o", vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]).unwrap();
+        assert!(matches!(
+            c.map.apply(&other),
+            Err(GeomError::ConnectivityMismatch { .. })
+        ));
     }
 }

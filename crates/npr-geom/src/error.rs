@@ -43,7 +43,9 @@ pub enum GeomError {
         value: f64,
     },
     /// A mesh without vertices or faces.
-    #[error("{mesh}: the mesh has {vertices} vertices and {faces} faces; a triangle mesh needs at least one face")]
+    #[error(
+        "{mesh}: the mesh has {vertices} vertices and {faces} faces; a triangle mesh needs at least one face"
+    )]
     EmptyMesh {
         /// Mesh label.
         mesh: String,
@@ -76,7 +78,9 @@ pub enum GeomError {
         double_area: f64,
     },
     /// A vertex that no face uses.
-    #[error("{mesh}: vertex {vertex} is not used by any face ({count} unreferenced in all); remove them with `clean`")]
+    #[error(
+        "{mesh}: vertex {vertex} is not used by any face ({count} unreferenced in all); remove them with `clean`"
+    )]
     UnreferencedVertex {
         /// Mesh label.
         mesh: String,
@@ -155,7 +159,9 @@ pub enum GeomError {
         first_vertex: u32,
     },
     /// A pose whose vertex count or face list differs from its template.
-    #[error("pose {pose} does not share the connectivity of template {template}: {detail}; every pose must have the template's vertices in the same order and the same face list")]
+    #[error(
+        "pose {pose} does not share the connectivity of template {template}: {detail}; every pose must have the template's vertices in the same order and the same face list"
+    )]
     ConnectivityMismatch {
         /// Template label.
         template: String,

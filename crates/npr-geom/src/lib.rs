@@ -17,6 +17,7 @@ pub mod clean;
 pub mod io;
 pub mod normalize;
 pub mod ops;
+pub mod primitives;
 pub mod sampling;
 pub mod validate;
 

@@ -67,12 +67,20 @@ impl TriMesh {
     /// Builds a mesh, checking face indices and coordinates.
     ///
     /// `name` labels the mesh in every error message (usually the file it came from).
-    pub fn new(name: impl Into<Arc<str>>, positions: Vec<DVec3>, faces: Vec<[u32; 3]>) -> Result<Self> {
+    pub fn new(
+        name: impl Into<Arc<str>>,
+        positions: Vec<DVec3>,
+        faces: Vec<[u32; 3]>,
+    ) -> Result<Self> {
         Self::with_face_list(name, positions, faces.into())
     }
 
     /// Builds a mesh on an existing shared face list (for example a template's).
-    pub fn with_face_list(name: impl Into<Arc<str>>, positions: Vec<DVec3>, faces: FaceList) -> Result<Self> {
+    pub fn with_face_list(
+        name: impl Into<Arc<str>>,
+        positions: Vec<DVec3>,
+        faces: FaceList,
+    ) -> Result<Self> {
         let name = name.into();
         if faces.is_empty() || positions.is_empty() {
             return Err(GeomError::EmptyMesh {
@@ -102,7 +110,11 @@ impl TriMesh {
                 }
             }
         }
-        Ok(Self { name, positions, faces })
+        Ok(Self {
+            name,
+            positions,
+            faces,
+        })
     }
 
     /// A new pose of this mesh: the same face list with other positions.
@@ -208,7 +220,12 @@ impl TriMesh {
                 self.face_count()
             )));
         }
-        match self.faces.iter().zip(pose.faces.iter()).position(|(a, b)| a != b) {
+        match self
+            .faces
+            .iter()
+            .zip(pose.faces.iter())
+            .position(|(a, b)| a != b)
+        {
             None => Ok(()),
             Some(f) => Err(mismatch(format!(
                 "face {f} is {:?} instead of {:?}",
@@ -237,17 +254,22 @@ mod tests {
     use super::*;
 
     fn tri() -> (Vec<DVec3>, Vec<[u32; 3]>) {
-        (
-            vec![DVec3::ZERO, DVec3::X, DVec3::Y],
-            vec![[0, 1, 2]],
-        )
+        (vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]])
     }
 
     #[test]
     fn rejects_index_out_of_range() {
         let (v, _) = tri();
         let err = TriMesh::new("t.obj", v, vec![[0, 1, 3]]).unwrap_err();
-        assert!(matches!(err, GeomError::IndexOutOfRange { face: 0, corner: 2, index: 3, .. }));
+        assert!(matches!(
+            err,
+            GeomError::IndexOutOfRange {
+                face: 0,
+                corner: 2,
+                index: 3,
+                ..
+            }
+        ));
         assert!(err.to_string().contains("t.obj"));
     }
 
@@ -256,14 +278,23 @@ mod tests {
         let (mut v, f) = tri();
         v[1].y = f64::NAN;
         let err = TriMesh::new("t", v, f).unwrap_err();
-        assert!(matches!(err, GeomError::NonFiniteCoordinate { vertex: 1, axis: 1, .. }));
+        assert!(matches!(
+            err,
+            GeomError::NonFiniteCoordinate {
+                vertex: 1,
+                axis: 1,
+                ..
+            }
+        ));
     }
 
     #[test]
     fn poses_share_faces() {
         let (v, f) = tri();
         let m = TriMesh::new("t", v.clone(), f).unwrap();
-        let p = m.with_positions("p", v.iter().map(|x| *x * 2.0).collect()).unwrap();
+        let p = m
+            .with_positions("p", v.iter().map(|x| *x * 2.0).collect())
+            .unwrap();
         assert!(Arc::ptr_eq(m.face_list(), p.face_list()));
         m.check_same_connectivity(&p).unwrap();
         assert!(matches!(

@@ -59,7 +59,10 @@ impl UnitCubeTransform {
 
     // Fails only when the map overflows f64 (a scale near the subnormal range).
     fn map_mesh(&self, mesh: &TriMesh, f: impl Fn(DVec3) -> DVec3) -> Result<TriMesh> {
-        mesh.with_positions(mesh.name(), mesh.positions().iter().map(|&p| f(p)).collect())
+        mesh.with_positions(
+            mesh.name(),
+            mesh.positions().iter().map(|&p| f(p)).collect(),
+        )
     }
 }
 
@@ -77,7 +80,11 @@ mod tests {
     fn fits_unit_cube_and_inverts() {
         let m = TriMesh::new(
             "t",
-            vec![DVec3::new(1.0, 2.0, 3.0), DVec3::new(5.0, 2.0, 3.0), DVec3::new(1.0, 4.0, 3.5)],
+            vec![
+                DVec3::new(1.0, 2.0, 3.0),
+                DVec3::new(5.0, 2.0, 3.0),
+                DVec3::new(1.0, 4.0, 3.5),
+            ],
             vec![[0, 1, 2]],
         )
         .unwrap();

@@ -119,7 +119,12 @@ mod tests {
 
     #[test]
     fn weld_exact_and_tolerant() {
-        let p = vec![DVec3::ZERO, DVec3::X, DVec3::new(-0.0, 0.0, 0.0), DVec3::X * 1.0005];
+        let p = vec![
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(-0.0, 0.0, 0.0),
+            DVec3::X * 1.0005,
+        ];
         assert_eq!(weld_representatives(&p, 0.0), vec![0, 1, 0, 3]);
         assert_eq!(weld_representatives(&p, 1e-3), vec![0, 1, 0, 1]);
     }

@@ -164,12 +164,20 @@ impl fmt::Display for ValidationReport {
             self.face_count,
             self.edge_count,
             self.euler_characteristic(),
-            self.genus().map(|g| format!(", genus {g}")).unwrap_or_default()
+            self.genus()
+                .map(|g| format!(", genus {g}"))
+                .unwrap_or_default()
         )?;
         writeln!(
             f,
             "  bounding box [{:.4}, {:.4}] x [{:.4}, {:.4}] x [{:.4}, {:.4}] (diagonal {:.4})",
-            b.min.x, b.max.x, b.min.y, b.max.y, b.min.z, b.max.z, b.diagonal()
+            b.min.x,
+            b.max.x,
+            b.min.y,
+            b.max.y,
+            b.min.z,
+            b.max.z,
+            b.diagonal()
         )?;
         let line = |f: &mut fmt::Formatter<'_>, what: &str, n: usize, example: String| {
             if n == 0 {
@@ -178,11 +186,36 @@ impl fmt::Display for ValidationReport {
                 writeln!(f, "  {what}: {n} (first: {example})")
             }
         };
-        line(f, "zero-area faces", self.zero_area_faces.len(), format!("{:?}", self.zero_area_faces.first()))?;
-        line(f, "unreferenced vertices", self.unreferenced_vertices.len(), format!("vertex {:?}", self.unreferenced_vertices.first()))?;
-        line(f, "duplicate vertices", self.duplicate_vertices.len(), format!("{:?}", self.duplicate_vertices.first()))?;
-        line(f, "non-manifold edges", self.non_manifold_edges.len(), format!("{:?}", self.non_manifold_edges.first()))?;
-        line(f, "non-manifold vertices", self.non_manifold_vertices.len(), format!("{:?}", self.non_manifold_vertices.first()))?;
+        line(
+            f,
+            "zero-area faces",
+            self.zero_area_faces.len(),
+            format!("{:?}", self.zero_area_faces.first()),
+        )?;
+        line(
+            f,
+            "unreferenced vertices",
+            self.unreferenced_vertices.len(),
+            format!("vertex {:?}", self.unreferenced_vertices.first()),
+        )?;
+        line(
+            f,
+            "duplicate vertices",
+            self.duplicate_vertices.len(),
+            format!("{:?}", self.duplicate_vertices.first()),
+        )?;
+        line(
+            f,
+            "non-manifold edges",
+            self.non_manifold_edges.len(),
+            format!("{:?}", self.non_manifold_edges.first()),
+        )?;
+        line(
+            f,
+            "non-manifold vertices",
+            self.non_manifold_vertices.len(),
+            format!("{:?}", self.non_manifold_vertices.first()),
+        )?;
         writeln!(
             f,
             "  connected components: {} (faces per component: {:?})",
@@ -193,7 +226,11 @@ impl fmt::Display for ValidationReport {
             f,
             "  boundary loops: {} (lengths: {:?})",
             self.boundary_loops.len(),
-            self.boundary_loops.iter().take(8).map(Vec::len).collect::<Vec<_>>()
+            self.boundary_loops
+                .iter()
+                .take(8)
+                .map(Vec::len)
+                .collect::<Vec<_>>()
         )
     }
 }
@@ -213,7 +250,10 @@ pub fn validate(mesh: &TriMesh, options: &ValidationOptions) -> ValidationReport
         .collect();
 
     let mut referenced = vec![false; n];
-    faces.iter().flatten().for_each(|&v| referenced[v as usize] = true);
+    faces
+        .iter()
+        .flatten()
+        .for_each(|&v| referenced[v as usize] = true);
     let unreferenced_vertices = (0..n as u32).filter(|&v| !referenced[v as usize]).collect();
 
     let tolerance = options.duplicate_tolerance * bounding_box.diagonal();
@@ -300,7 +340,9 @@ fn non_manifold_vertices(faces: &[[u32; 3]], n: usize) -> Vec<(u32, usize)> {
                 }
             }
         }
-        let fans = (0..run.len()).filter(|&s| root(&mut parent, s) == s).count();
+        let fans = (0..run.len())
+            .filter(|&s| root(&mut parent, s) == s)
+            .count();
         if fans > 1 {
             out.push((v, fans));
         }
@@ -334,4 +376,3 @@ fn boundary_loops(edges: Vec<[u32; 2]>) -> Vec<Vec<u32>> {
     }
     loops
 }
-

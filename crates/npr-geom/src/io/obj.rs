@@ -33,8 +33,15 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<TriMesh> {
         message,
     };
     let text = std::str::from_utf8(bytes).map_err(|e| {
-        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
-        error(line, "the file is not UTF-8 text; is it a binary or compressed file?".into())
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
+        error(
+            line,
+            "the file is not UTF-8 text; is it a binary or compressed file?".into(),
+        )
     })?;
     let mut positions: Vec<DVec3> = Vec::new();
     let mut faces: Vec<[u32; 3]> = Vec::new();
@@ -57,7 +64,10 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<TriMesh> {
                         )
                     })?;
                     *slot = token.parse::<f64>().map_err(|_| {
-                        error(line_no, format!("vertex coordinate `{token}` is not a number"))
+                        error(
+                            line_no,
+                            format!("vertex coordinate `{token}` is not a number"),
+                        )
                     })?;
                 }
                 positions.push(DVec3::from_array(xyz));
@@ -65,7 +75,8 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<TriMesh> {
             Some("f") => {
                 polygon.clear();
                 for token in tokens {
-                    polygon.push(face_vertex(token, positions.len()).map_err(|m| error(line_no, m))?);
+                    polygon
+                        .push(face_vertex(token, positions.len()).map_err(|m| error(line_no, m))?);
                 }
                 if polygon.len() < 3 {
                     return Err(error(
@@ -77,7 +88,9 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<TriMesh> {
                         ),
                     ));
                 }
-                faces.extend((1..polygon.len() - 1).map(|i| [polygon[0], polygon[i], polygon[i + 1]]));
+                faces.extend(
+                    (1..polygon.len() - 1).map(|i| [polygon[0], polygon[i], polygon[i + 1]]),
+                );
             }
             _ => {}
         }
@@ -85,7 +98,10 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<TriMesh> {
     if faces.is_empty() {
         return Err(error(
             0,
-            format!("no faces found ({} vertices); an OBJ mesh needs `f` lines", positions.len()),
+            format!(
+                "no faces found ({} vertices); an OBJ mesh needs `f` lines",
+                positions.len()
+            ),
         ));
     }
     TriMesh::new(path.display().to_string(), positions, faces)
@@ -129,7 +145,12 @@ pub fn write_obj(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<()> {
 
 /// Writes `mesh` as OBJ text to any writer.
 pub fn write_obj_to(out: &mut impl Write, mesh: &TriMesh) -> std::io::Result<()> {
-    writeln!(out, "# {} vertices, {} faces", mesh.vertex_count(), mesh.face_count())?;
+    writeln!(
+        out,
+        "# {} vertices, {} faces",
+        mesh.vertex_count(),
+        mesh.face_count()
+    )?;
     for p in mesh.positions() {
         writeln!(out, "v {:?} {:?} {:?}", p.x, p.y, p.z)?;
     }
@@ -169,17 +190,30 @@ mod tests {
         assert!(matches!(e, GeomError::Obj { line: 4, .. }), "{e}");
         let e = parse("v 0 0 x\n").unwrap_err();
         assert!(e.to_string().contains("`x`"), "{e}");
-        assert!(matches!(parse("v 0 0 0\n"), Err(GeomError::Obj { line: 0, .. })));
-        assert!(matches!(parse_obj(&[0xff, 0xfe, 0], Path::new("b.obj")), Err(GeomError::Obj { line: 1, .. })));
+        assert!(matches!(
+            parse("v 0 0 0\n"),
+            Err(GeomError::Obj { line: 0, .. })
+        ));
+        assert!(matches!(
+            parse_obj(&[0xff, 0xfe, 0], Path::new("b.obj")),
+            Err(GeomError::Obj { line: 1, .. })
+        ));
         let e = parse("v 0 0 0\nv 1 0 0\nv 0 1 nan\nf 1 2 3\n").unwrap_err();
-        assert!(matches!(e, GeomError::NonFiniteCoordinate { vertex: 2, .. }), "{e}");
+        assert!(
+            matches!(e, GeomError::NonFiniteCoordinate { vertex: 2, .. }),
+            "{e}"
+        );
     }
 
     #[test]
     fn write_read_round_trip_is_exact() {
         let m = TriMesh::new(
             "t",
-            vec![DVec3::new(0.1, -1e-300, 1.0 / 3.0), DVec3::new(1e17, 2.5, -0.0), DVec3::Y],
+            vec![
+                DVec3::new(0.1, -1e-300, 1.0 / 3.0),
+                DVec3::new(1e17, 2.5, -0.0),
+                DVec3::Y,
+            ],
             vec![[0, 1, 2]],
         )
         .unwrap();

@@ -42,7 +42,10 @@ impl VertexAdjacency {
             neighbours[fill[i as usize]] = j;
             fill[i as usize] += 1;
         }
-        Self { offsets, neighbours }
+        Self {
+            offsets,
+            neighbours,
+        }
     }
 
     /// Number of vertices.

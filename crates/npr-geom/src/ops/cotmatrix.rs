@@ -38,7 +38,10 @@ pub fn cotmatrix(mesh: &TriMesh) -> Result<CsMat<f64>> {
     let mut data = vec![0.0; indices.len()];
     let slot = |i: usize, j: usize| {
         let row = &indices[indptr[i]..indptr[i + 1]];
-        indptr[i] + row.binary_search(&j).expect("the pattern holds every edge of every face")
+        indptr[i]
+            + row
+                .binary_search(&j)
+                .expect("the pattern holds every edge of every face")
     };
     for (f, tri) in mesh.faces().iter().enumerate() {
         let v = mesh.triangle(f);

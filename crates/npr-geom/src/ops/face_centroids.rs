@@ -27,7 +27,12 @@ mod tests {
 
     #[test]
     fn mean_of_corners() {
-        let m = TriMesh::new("t", vec![DVec3::ZERO, DVec3::X * 3.0, DVec3::Y * 3.0], vec![[0, 1, 2]]).unwrap();
+        let m = TriMesh::new(
+            "t",
+            vec![DVec3::ZERO, DVec3::X * 3.0, DVec3::Y * 3.0],
+            vec![[0, 1, 2]],
+        )
+        .unwrap();
         assert_eq!(face_centroids(&m), vec![DVec3::new(1.0, 1.0, 0.0)]);
     }
 }

@@ -30,7 +30,12 @@ mod tests {
     fn ccw_in_xy_plane_points_up() {
         let m = TriMesh::new("t", vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]).unwrap();
         assert_eq!(face_normals(&m).unwrap(), vec![DVec3::Z]);
-        let flat = TriMesh::new("flat", vec![DVec3::ZERO, DVec3::X, DVec3::X * 2.0], vec![[0, 1, 2]]).unwrap();
+        let flat = TriMesh::new(
+            "flat",
+            vec![DVec3::ZERO, DVec3::X, DVec3::X * 2.0],
+            vec![[0, 1, 2]],
+        )
+        .unwrap();
         assert!(face_normals(&flat).is_err());
     }
 }

@@ -165,7 +165,12 @@ mod tests {
     fn rejects_other_connectivity() {
         let m = tetrahedron();
         let g = FaceGradients::new(&m).unwrap();
-        let other = TriMesh::new("o", m.positions().to_vec(), vec![[0, 1, 2], [0, 1, 3], [1, 2, 3], [2, 0, 3]]).unwrap();
+        let other = TriMesh::new(
+            "o",
+            m.positions().to_vec(),
+            vec![[0, 1, 2], [0, 1, 3], [1, 2, 3], [2, 0, 3]],
+        )
+        .unwrap();
         assert!(matches!(
             FaceJacobians::of_pose(&g, &other),
             Err(GeomError::ConnectivityMismatch { .. })

@@ -74,7 +74,12 @@ mod tests {
     fn masses_sum_to_total_area() {
         let m = TriMesh::new(
             "quad",
-            vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::new(-0.5, 0.8, 0.0)],
+            vec![
+                DVec3::ZERO,
+                DVec3::X,
+                DVec3::new(1.0, 1.0, 0.0),
+                DVec3::new(-0.5, 0.8, 0.0),
+            ],
             vec![[0, 1, 2], [0, 2, 3]],
         )
         .unwrap();
@@ -87,7 +92,11 @@ mod tests {
 
     #[test]
     fn equilateral_voronoi_equals_barycentric() {
-        let v = [DVec3::ZERO, DVec3::X, DVec3::new(0.5, 3f64.sqrt() / 2.0, 0.0)];
+        let v = [
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(0.5, 3f64.sqrt() / 2.0, 0.0),
+        ];
         let a = voronoi_corner_areas(v);
         let third = super::super::triangle_double_area(v[0], v[1], v[2]) / 6.0;
         for x in a {

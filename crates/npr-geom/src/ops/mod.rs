@@ -13,7 +13,9 @@ mod massmatrix;
 
 pub use adjacency::VertexAdjacency;
 pub use cotmatrix::cotmatrix;
-pub use double_area::{DEGENERATE_RATIO, double_area, is_degenerate_triangle, triangle_double_area};
+pub use double_area::{
+    DEGENERATE_RATIO, double_area, is_degenerate_triangle, triangle_double_area,
+};
 pub use edges::unique_edges;
 pub use face_centroids::face_centroids;
 pub use face_normals::face_normals;

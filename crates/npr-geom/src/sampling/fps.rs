@@ -43,12 +43,18 @@ pub fn farthest_point_sampling(points: &[DVec3], k: usize, start: usize) -> Resu
         });
     }
     if k == 0 {
-        return Ok(FpsSample { indices: vec![], distances: vec![] });
+        return Ok(FpsSample {
+            indices: vec![],
+            distances: vec![],
+        });
     }
     if start >= points.len() {
         return Err(GeomError::InvalidArgument {
             name: "start",
-            message: format!("start index {start} is out of range for {} points", points.len()),
+            message: format!(
+                "start index {start} is out of range for {} points",
+                points.len()
+            ),
         });
     }
     let soa: [Vec<f64>; 3] = std::array::from_fn(|a| points.iter().map(|p| p[a]).collect());
@@ -82,7 +88,14 @@ pub fn farthest_point_sampling(points: &[DVec3], k: usize, start: usize) -> Resu
 }
 
 /// Lowers `d` with the squared distances to `c` and returns the (max, index) of the chunk.
-fn update_chunk(c: DVec3, xs: &[f64], ys: &[f64], zs: &[f64], d: &mut [f64], offset: usize) -> (f64, usize) {
+fn update_chunk(
+    c: DVec3,
+    xs: &[f64],
+    ys: &[f64],
+    zs: &[f64],
+    d: &mut [f64],
+    offset: usize,
+) -> (f64, usize) {
     let mut best = (f64::NEG_INFINITY, usize::MAX);
     for (i, (((&x, &y), &z), di)) in xs.iter().zip(ys).zip(zs).zip(d.iter_mut()).enumerate() {
         let (dx, dy, dz) = (x - c.x, y - c.y, z - c.z);
@@ -99,7 +112,11 @@ fn update_chunk(c: DVec3, xs: &[f64], ys: &[f64], zs: &[f64], d: &mut [f64], off
 
 /// The larger distance; on a tie the smaller index.
 fn better(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
-    if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a }
+    if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+        b
+    } else {
+        a
+    }
 }
 
 #[cfg(test)]
@@ -131,7 +148,10 @@ mod tests {
             d[i] = f64::NEG_INFINITY;
             seq.push(i);
         }
-        assert_eq!(par.indices, seq.iter().map(|&i| i as u32).collect::<Vec<_>>());
+        assert_eq!(
+            par.indices,
+            seq.iter().map(|&i| i as u32).collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -26,7 +26,9 @@ pub struct KnnIndex {
 
 impl std::fmt::Debug for KnnIndex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("KnnIndex").field("len", &self.len).finish_non_exhaustive()
+        f.debug_struct("KnnIndex")
+            .field("len", &self.len)
+            .finish_non_exhaustive()
     }
 }
 
@@ -87,10 +89,15 @@ impl KnnIndex {
 
     /// The `k` nearest indexed points of every query point.
     pub fn query(&self, queries: &[DVec3], k: usize) -> Result<Neighbours> {
-        let qty = NonZeroUsize::new(k).filter(|_| k <= self.len).ok_or_else(|| GeomError::InvalidArgument {
-            name: "k",
-            message: format!("k = {k} neighbours requested from {} points; need 1 ≤ k ≤ {}", self.len, self.len),
-        })?;
+        let qty = NonZeroUsize::new(k)
+            .filter(|_| k <= self.len)
+            .ok_or_else(|| GeomError::InvalidArgument {
+                name: "k",
+                message: format!(
+                    "k = {k} neighbours requested from {} points; need 1 ≤ k ≤ {}",
+                    self.len, self.len
+                ),
+            })?;
         if let Some(i) = queries.iter().position(|p| !p.is_finite()) {
             return Err(GeomError::InvalidArgument {
                 name: "queries",
@@ -111,7 +118,11 @@ impl KnnIndex {
                     *d = n.distance.sqrt();
                 }
             });
-        Ok(Neighbours { k, indices, distances })
+        Ok(Neighbours {
+            k,
+            indices,
+            distances,
+        })
     }
 }
 

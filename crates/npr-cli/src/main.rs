@@ -1,0 +1,56 @@
+//! `npr`: the command line of npr.
+//!
+//! Today it has one subcommand, `report`, a geometry report that exercises the whole geometry
+//! kernel on real meshes: loading, validation, cleaning, normalization, the differential
+//! operators (with a consistency check between them), face Jacobians of animated frames, and
+//! farthest-point keypoints. With no mesh given it runs on the characters bundled in `assets/`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+mod report;
+
+/// Neural pose representation: learn, transfer and generate poses of 3D meshes.
+#[derive(Parser, Debug)]
+#[command(name = "npr", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Inspect meshes: defects, cleaning, normalization, operators, keypoints and, for animated
+    /// glTF files, how far each clip moves the mesh. Writes the cleaned, normalized meshes and
+    /// their keypoints as OBJ files.
+    Report(report::ReportArgs),
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Report(args) => report::run(&args),
+    }
+}
+
+/// The repository's `assets/` folder (the embedded default data).
+fn assets_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets");
+    dir.canonicalize().unwrap_or(dir)
+}
+
+/// Runs `f`, returning its value and the elapsed milliseconds.
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = Instant::now();
+    let v = f();
+    (v, t.elapsed().as_secs_f64() * 1e3)
+}
+
+/// Creates `dir` and its parents, with the path in the error.
+fn ensure_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create output folder {}", dir.display()))
+}
