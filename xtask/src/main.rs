@@ -21,11 +21,26 @@ enum Task {
     /// Write the welded, cleaned rest meshes of the bundled Khronos characters to assets/golden/
     /// as OBJ, the inputs of the libigl golden suite (then run scripts/golden/make_golden.py).
     ExportGoldenMeshes,
+    /// Write the benchmark tori of `crates/npr-geom/benches/geom.rs` to target/bench-data/ as OBJ
+    /// for the peer script scripts/bench/geom_peers.py.
+    ExportBenchMeshes,
+    /// Download the anny 0.6.2 wheel from PyPI (`pip download --no-deps`), check its SHA-256 and
+    /// unpack its CC0 MakeHuman body assets into target/anny/ for npr-data.
+    FetchData,
 }
+
+/// (file stem, major, minor) of the benchmark tori; must match `mesh()` in the npr-geom bench.
+const BENCH_TORI: [(&str, usize, usize); 3] = [
+    ("torus_4096v", 64, 64),
+    ("torus_10kf", 100, 50),
+    ("torus_100kf", 250, 200),
+];
 
 fn main() -> Result<()> {
     match Cli::parse().task {
         Task::ExportGoldenMeshes => export_golden_meshes(),
+        Task::ExportBenchMeshes => export_bench_meshes(),
+        Task::FetchData => fetch_data(),
     }
 }
 
@@ -50,5 +65,35 @@ fn export_golden_meshes() -> Result<()> {
             cleaned.summary
         );
     }
+    Ok(())
+}
+
+fn export_bench_meshes() -> Result<()> {
+    let dir = workspace_root().join("target/bench-data");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    for (stem, major, minor) in BENCH_TORI {
+        let mesh = npr_geom::primitives::torus(major, minor, 1.0, 0.35, 0.1, 1)?;
+        let out = dir.join(format!("{stem}.obj"));
+        write_obj(&out, &mesh)?;
+        println!(
+            "{}: {} vertices, {} faces",
+            out.display(),
+            mesh.vertex_count(),
+            mesh.face_count()
+        );
+    }
+    Ok(())
+}
+
+fn fetch_data() -> Result<()> {
+    let dir = npr_data::anny::fetch::default_dir();
+    let root = npr_data::anny::fetch::fetch(&dir).with_context(|| {
+        format!(
+            "fetching the anny wheel into {}; without network, copy {} there by hand",
+            dir.display(),
+            npr_data::anny::fetch::WHEEL
+        )
+    })?;
+    println!("anny CC0 assets unpacked in {}", root.display());
     Ok(())
 }

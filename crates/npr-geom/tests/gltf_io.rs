@@ -53,7 +53,11 @@ const ASSETS: [Expected; 4] = [
         file: "Fox.glb",
         vertices: 290,
         faces: 576,
-        clips: &[("Survey", 3.4166667), ("Walk", 0.7083333), ("Run", 1.1583333)],
+        clips: &[
+            ("Survey", 3.4166667),
+            ("Walk", 0.7083333),
+            ("Run", 1.1583333),
+        ],
         diagonal: (100.0, 300.0),
     },
     Expected {
@@ -88,7 +92,11 @@ fn sample_assets_weld_and_animate_on_one_face_list() {
         let rest = asset.rest_mesh().unwrap();
         let file = expected.file;
         assert_eq!(rest.name(), path.display().to_string());
-        assert_eq!((rest.vertex_count(), rest.face_count()), (expected.vertices, expected.faces), "{file}");
+        assert_eq!(
+            (rest.vertex_count(), rest.face_count()),
+            (expected.vertices, expected.faces),
+            "{file}"
+        );
 
         let stat = asset.static_mesh().unwrap();
         assert_eq!(stat.positions(), rest.positions(), "{file}");
@@ -104,17 +112,33 @@ fn sample_assets_weld_and_animate_on_one_face_list() {
         assert_eq!(clips.len(), expected.clips.len(), "{file}");
         for (clip, &(name, duration)) in clips.iter().zip(expected.clips) {
             assert_eq!(clip.name, name);
-            assert!((clip.duration - duration).abs() < 1e-6, "{file} {name}: {}", clip.duration);
+            assert!(
+                (clip.duration - duration).abs() < 1e-6,
+                "{file} {name}: {}",
+                clip.duration
+            );
             let frames = asset.sample_clip(clip.index, 5).unwrap();
             assert_eq!(frames.len(), 5);
             for frame in &frames {
-                assert!(Arc::ptr_eq(frame.face_list(), rest.face_list()), "{}", frame.name());
+                assert!(
+                    Arc::ptr_eq(frame.face_list(), rest.face_list()),
+                    "{}",
+                    frame.name()
+                );
                 assert_eq!(frame.vertex_count(), rest.vertex_count());
                 assert!(frame.positions().iter().all(|p| p.is_finite()));
                 // A skinned frame stays within a few body sizes of the rest pose.
-                assert!(max_displacement(frame, &rest) < diagonal, "{}", frame.name());
+                assert!(
+                    max_displacement(frame, &rest) < diagonal,
+                    "{}",
+                    frame.name()
+                );
             }
-            assert!(frames[4].name().ends_with(&format!("#clip={name}@t={}", clip.duration)));
+            assert!(
+                frames[4]
+                    .name()
+                    .ends_with(&format!("#clip={name}@t={}", clip.duration))
+            );
         }
     }
 }
@@ -123,7 +147,11 @@ fn sample_assets_weld_and_animate_on_one_face_list() {
 fn fox_walk_moves_away_from_rest() {
     let Some(dir) = data_dir() else { return };
     let asset = GltfAsset::open(dir.join("Fox.glb")).unwrap();
-    let walk = asset.clips().into_iter().find(|c| c.name == "Walk").unwrap();
+    let walk = asset
+        .clips()
+        .into_iter()
+        .find(|c| c.name == "Walk")
+        .unwrap();
     let rest = asset.rest_mesh().unwrap();
     let frame = asset.skinned_mesh_at(walk.index, 0.5).unwrap();
     let diagonal = rest.bounding_box().diagonal();
@@ -156,7 +184,10 @@ fn assert_rejected(name: &str, bytes: &[u8]) -> GeomError {
     std::fs::write(&path, bytes).unwrap();
     let err = GltfAsset::open(&path).expect_err(name);
     std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
-    assert!(matches!(err, GeomError::Gltf { .. } | GeomError::Io { .. }), "{err:?}");
+    assert!(
+        matches!(err, GeomError::Gltf { .. } | GeomError::Io { .. }),
+        "{err:?}"
+    );
     assert!(err.to_string().contains(name), "{err}");
     err
 }
@@ -184,7 +215,9 @@ fn corrupted_glb_files_are_rejected() {
     };
     let err = assert_rejected("Fox_view.glb", &bad_view.to_vec().unwrap());
     match err {
-        GeomError::Gltf { element, message, .. } => {
+        GeomError::Gltf {
+            element, message, ..
+        } => {
             assert_eq!(element, "bufferView 0");
             assert!(message.contains("buffer 0"), "{message}");
         }
@@ -210,7 +243,9 @@ fn truncation_at_any_length_is_an_error_not_a_panic() {
 fn altered_json_numbers_never_panic() {
     let Some(fox) = fox_bytes() else { return };
     let json_len = u32::from_le_bytes(fox[12..16].try_into().unwrap()) as usize;
-    let digits: Vec<usize> = (20..20 + json_len).filter(|&i| fox[i].is_ascii_digit()).collect();
+    let digits: Vec<usize> = (20..20 + json_len)
+        .filter(|&i| fox[i].is_ascii_digit())
+        .collect();
     let mut opened = 0;
     for (n, &i) in digits.iter().step_by(digits.len() / 300 + 1).enumerate() {
         let mut bytes = fox.clone();
@@ -226,7 +261,10 @@ fn altered_json_numbers_never_panic() {
                     asset.skinned_mesh_at(clip.index, 0.3).ok();
                 }
             }
-            Err(err) => assert!(err.to_string().contains(&format!("Fox_digit_{n}.glb")), "{err}"),
+            Err(err) => assert!(
+                err.to_string().contains(&format!("Fox_digit_{n}.glb")),
+                "{err}"
+            ),
         }
     }
     eprintln!("{opened} of the altered files still opened");
@@ -260,11 +298,16 @@ fn reads_a_gltf_with_a_data_uri_buffer() {
     let path = temp_path("triangle.gltf");
     std::fs::write(&path, json).unwrap();
     let asset = GltfAsset::open(&path).unwrap();
+    std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     let mesh = asset.static_mesh().unwrap();
     assert_eq!(mesh.faces(), &[[0, 1, 2]]);
     assert_eq!(
         mesh.positions(),
-        &[DVec3::new(0.0, 0.0, 1.0), DVec3::new(2.0, 0.0, 1.0), DVec3::new(0.0, 3.0, 1.0)]
+        &[
+            DVec3::new(0.0, 0.0, 1.0),
+            DVec3::new(2.0, 0.0, 1.0),
+            DVec3::new(0.0, 3.0, 1.0)
+        ]
     );
     assert!(asset.clips().is_empty());
 }
@@ -272,6 +315,7 @@ fn reads_a_gltf_with_a_data_uri_buffer() {
 #[test]
 fn missing_file_is_an_io_error() {
     let path = temp_path("absent.glb");
+    std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     let err = GltfAsset::open(&path).unwrap_err();
     assert!(matches!(err, GeomError::Io { .. }), "{err:?}");
     assert!(err.to_string().contains("absent.glb"));

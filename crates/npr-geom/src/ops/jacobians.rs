@@ -138,9 +138,9 @@ mod tests {
             // J = A · (I − n nᵀ): the normal direction is not seen by a surface gradient.
             let p = DMat3::IDENTITY - DMat3::from_cols(n * n.x, n * n.y, n * n.z);
             let expect = a * p;
-            for r in 0..3 {
-                for c in 0..3 {
-                    assert!((jf[r][c] - expect.col(c)[r]).abs() < 1e-13);
+            for (r, row) in jf.iter().enumerate() {
+                for (c, &v) in row.iter().enumerate() {
+                    assert!((v - expect.col(c)[r]).abs() < 1e-13);
                 }
             }
         }

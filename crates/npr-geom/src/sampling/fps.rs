@@ -11,19 +11,19 @@
 //! - `D  k` the distance of each sample to the earlier ones at the time it was chosen
 //!   (`D[0] = ∞`); non-increasing
 //!
-//! The classic O(k·#P) algorithm on a structure-of-arrays copy of the points; for large inputs
-//! each step's distance update and arg-max run on fixed chunks in parallel, and the chunked
-//! reduction keeps the smallest-index tie rule, so the result does not depend on the thread count.
+//! The result is exactly that of the classic O(k·#P) algorithm, computed the bucket way
+//! (QuickFPS, Han et al. 2023): the points are split by a k-d tree into buckets of at most
+//! [`BUCKET`] points, each bucket keeps its bounding box and the largest distance-to-samples of
+//! its points, and a new sample only visits the buckets whose box is closer to it than that
+//! largest distance — the others cannot change. Late in the sampling almost every bucket is
+//! skipped.
 
 use glam::DVec3;
-use rayon::prelude::*;
 
 use crate::{GeomError, Result};
 
-/// Chunk of points one task updates per step; large enough to amortize task overhead.
-const CHUNK: usize = 8192;
-/// Below this many points the sequential loop is faster than spawning tasks.
-const PARALLEL_MIN_POINTS: usize = 3 * CHUNK;
+/// Largest bucket; at 64–256 the box tests and the per-bucket scans balance.
+const BUCKET: usize = 128;
 
 /// The result of [`farthest_point_sampling`].
 #[derive(Clone, Debug, PartialEq)]
@@ -32,6 +32,27 @@ pub struct FpsSample {
     pub indices: Vec<u32>,
     /// `k` distances to the previously chosen set at the time of choice (first is ∞).
     pub distances: Vec<f64>,
+}
+
+/// A k-d tree leaf: a contiguous range of the reordered points.
+struct Bucket {
+    start: usize,
+    end: usize,
+    min: DVec3,
+    max: DVec3,
+    /// Largest squared distance-to-samples in the bucket and the slot holding it.
+    far_d2: f64,
+    far_slot: usize,
+}
+
+/// Points reordered so that every bucket is contiguous, in structure-of-arrays form.
+struct Buckets {
+    xyz: [Vec<f64>; 3],
+    /// Original index of every slot, and the slot of every original index.
+    original: Vec<u32>,
+    slot_of: Vec<u32>,
+    d2: Vec<f64>,
+    buckets: Vec<Bucket>,
 }
 
 /// Chooses `k` points by farthest point sampling from `start`; see the module documentation.
@@ -57,71 +78,150 @@ pub fn farthest_point_sampling(points: &[DVec3], k: usize, start: usize) -> Resu
             ),
         });
     }
-    let soa: [Vec<f64>; 3] = std::array::from_fn(|a| points.iter().map(|p| p[a]).collect());
-    // Squared distance of every point to the chosen set; chosen points hold −∞ so that they are
-    // never chosen again, even when every remaining point coincides with a chosen one.
-    let mut min_d2 = vec![f64::INFINITY; points.len()];
+    if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+        return Err(GeomError::InvalidArgument {
+            name: "points",
+            message: format!("point {i} is not finite: {}", points[i]),
+        });
+    }
+    let mut b = Buckets::new(points);
     let mut indices = Vec::with_capacity(k);
     let mut distances = Vec::with_capacity(k);
-    let mut current = start;
-    let mut current_d2 = f64::INFINITY;
+    let (mut current, mut current_d2) = (start, f64::INFINITY);
     for _ in 0..k {
         indices.push(current as u32);
         distances.push(current_d2.sqrt());
-        min_d2[current] = f64::NEG_INFINITY;
-        let c = points[current];
-        let best = if points.len() >= PARALLEL_MIN_POINTS {
-            min_d2
-                .par_chunks_mut(CHUNK)
-                .enumerate()
-                .map(|(i, d)| {
-                    let o = i * CHUNK;
-                    update_chunk(c, &soa[0][o..], &soa[1][o..], &soa[2][o..], d, o)
-                })
-                .reduce(|| (f64::NEG_INFINITY, usize::MAX), better)
-        } else {
-            update_chunk(c, &soa[0], &soa[1], &soa[2], &mut min_d2, 0)
-        };
-        (current_d2, current) = best;
+        (current_d2, current) = b.add_sample(points[current], current);
     }
     Ok(FpsSample { indices, distances })
 }
 
-/// Lowers `d` with the squared distances to `c` and returns the (max, index) of the chunk.
-fn update_chunk(
-    c: DVec3,
-    xs: &[f64],
-    ys: &[f64],
-    zs: &[f64],
-    d: &mut [f64],
-    offset: usize,
-) -> (f64, usize) {
-    let mut best = (f64::NEG_INFINITY, usize::MAX);
-    for (i, (((&x, &y), &z), di)) in xs.iter().zip(ys).zip(zs).zip(d.iter_mut()).enumerate() {
-        let (dx, dy, dz) = (x - c.x, y - c.y, z - c.z);
-        let d2 = dx * dx + dy * dy + dz * dz;
-        if d2 < *di {
-            *di = d2;
+impl Buckets {
+    fn new(points: &[DVec3]) -> Self {
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        let mut ranges = Vec::new();
+        split(points, &mut order, 0, &mut ranges);
+        let xyz = std::array::from_fn(|a| order.iter().map(|&i| points[i as usize][a]).collect());
+        let buckets = ranges
+            .into_iter()
+            .map(|(start, end)| {
+                let (min, max) = order[start..end]
+                    .iter()
+                    .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+                        (lo.min(points[i as usize]), hi.max(points[i as usize]))
+                    });
+                Bucket {
+                    start,
+                    end,
+                    min,
+                    max,
+                    far_d2: f64::INFINITY,
+                    far_slot: start,
+                }
+            })
+            .collect();
+        let mut slot_of = vec![0u32; points.len()];
+        for (slot, &o) in order.iter().enumerate() {
+            slot_of[o as usize] = slot as u32;
         }
-        if *di > best.0 {
-            best = (*di, offset + i);
+        Self {
+            xyz,
+            d2: vec![f64::INFINITY; points.len()],
+            original: order,
+            slot_of,
+            buckets,
         }
     }
-    best
+
+    /// Records `sample` (original index `index`, at position `c`) and returns the next sample:
+    /// the largest remaining squared distance and its original index.
+    fn add_sample(&mut self, c: DVec3, index: usize) -> (f64, usize) {
+        // Chosen points hold −∞ so they are never chosen again, even when every remaining
+        // point coincides with a chosen one.
+        let slot = self.slot_of[index] as usize;
+        self.d2[slot] = f64::NEG_INFINITY;
+        let mut best = (f64::NEG_INFINITY, u32::MAX);
+        for bucket in &mut self.buckets {
+            let nearest = c.clamp(bucket.min, bucket.max);
+            let touched = (bucket.start..bucket.end).contains(&slot);
+            if touched || nearest.distance_squared(c) < bucket.far_d2 {
+                let range = bucket.start..bucket.end;
+                let (xs, ys, zs) = (
+                    &self.xyz[0][range.clone()],
+                    &self.xyz[1][range.clone()],
+                    &self.xyz[2][range.clone()],
+                );
+                let d = &mut self.d2[range.clone()];
+                for (((&x, &y), &z), di) in xs.iter().zip(ys).zip(zs).zip(d.iter_mut()) {
+                    let (dx, dy, dz) = (x - c.x, y - c.y, z - c.z);
+                    let d2 = dx * dx + dy * dy + dz * dz;
+                    *di = if d2 < *di { d2 } else { *di };
+                }
+                let (mut far_d2, mut far_slot) = (f64::NEG_INFINITY, bucket.start);
+                for (s, &v) in d.iter().enumerate() {
+                    let s = bucket.start + s;
+                    if v > far_d2 || (v == far_d2 && self.original[s] < self.original[far_slot]) {
+                        (far_d2, far_slot) = (v, s);
+                    }
+                }
+                (bucket.far_d2, bucket.far_slot) = (far_d2, far_slot);
+            }
+            let o = self.original[bucket.far_slot];
+            if bucket.far_d2 > best.0 || (bucket.far_d2 == best.0 && o < best.1) {
+                best = (bucket.far_d2, o);
+            }
+        }
+        (best.0, best.1 as usize)
+    }
 }
 
-/// The larger distance; on a tie the smaller index.
-fn better(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
-    if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
-        b
-    } else {
-        a
+/// Splits `order[..]` (original indices; `offset` is its position in the full order) at the
+/// median of the widest axis until buckets hold at most [`BUCKET`] points.
+fn split(points: &[DVec3], order: &mut [u32], offset: usize, out: &mut Vec<(usize, usize)>) {
+    if order.len() <= BUCKET {
+        out.push((offset, offset + order.len()));
+        return;
     }
+    let (lo, hi) = order
+        .iter()
+        .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+            (lo.min(points[i as usize]), hi.max(points[i as usize]))
+        });
+    let axis = (hi - lo).max_position();
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |&a, &b| {
+        points[a as usize][axis]
+            .total_cmp(&points[b as usize][axis])
+            .then(a.cmp(&b))
+    });
+    let (left, right) = order.split_at_mut(mid);
+    split(points, left, offset, out);
+    split(points, right, offset + mid, out);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The textbook algorithm, as the reference.
+    fn plain(points: &[DVec3], k: usize, start: usize) -> Vec<u32> {
+        let mut d = vec![f64::INFINITY; points.len()];
+        let mut out = vec![start as u32];
+        d[start] = f64::NEG_INFINITY;
+        while out.len() < k {
+            let c = points[*out.last().unwrap() as usize];
+            let mut best = (f64::NEG_INFINITY, 0);
+            for (i, p) in points.iter().enumerate() {
+                d[i] = d[i].min(p.distance_squared(c));
+                if d[i] > best.0 {
+                    best = (d[i], i);
+                }
+            }
+            d[best.1] = f64::NEG_INFINITY;
+            out.push(best.1 as u32);
+        }
+        out
+    }
 
     #[test]
     fn picks_extremes_of_a_line() {
@@ -132,34 +232,24 @@ mod tests {
     }
 
     #[test]
-    fn parallel_matches_sequential() {
-        // A grid has many exact ties: the smallest-index rule must survive chunking.
-        let p: Vec<DVec3> = (0..40_000)
-            .map(|i| DVec3::new((i % 200) as f64, (i / 200) as f64, 0.0))
+    fn buckets_match_the_plain_algorithm_including_ties() {
+        // A grid has many exact ties: the smallest-index rule must survive the bucketing.
+        let p: Vec<DVec3> = (0..20_000)
+            .map(|i| DVec3::new((i % 200) as f64, (i / 200) as f64, ((i * 7) % 3) as f64))
             .collect();
-        let par = farthest_point_sampling(&p, 64, 7).unwrap();
-        let mut d = vec![f64::INFINITY; p.len()];
-        let mut seq = vec![7usize];
-        d[7] = f64::NEG_INFINITY;
-        let soa: [Vec<f64>; 3] = std::array::from_fn(|a| p.iter().map(|q| q[a]).collect());
-        for _ in 1..64 {
-            let c = p[*seq.last().unwrap()];
-            let (_, i) = update_chunk(c, &soa[0], &soa[1], &soa[2], &mut d, 0);
-            d[i] = f64::NEG_INFINITY;
-            seq.push(i);
-        }
-        assert_eq!(
-            par.indices,
-            seq.iter().map(|&i| i as u32).collect::<Vec<_>>()
-        );
+        let s = farthest_point_sampling(&p, 300, 7).unwrap();
+        assert_eq!(s.indices, plain(&p, 300, 7));
     }
 
     #[test]
     fn duplicates_still_give_distinct_indices() {
-        let p = vec![DVec3::ZERO; 5];
-        let s = farthest_point_sampling(&p, 5, 2).unwrap();
-        assert_eq!(s.indices, vec![2, 0, 1, 3, 4]);
-        assert!(farthest_point_sampling(&p, 6, 0).is_err());
-        assert!(farthest_point_sampling(&p, 1, 5).is_err());
+        let p = vec![DVec3::ZERO; 300];
+        let s = farthest_point_sampling(&p, 300, 2).unwrap();
+        let mut expect: Vec<u32> = (0..300).filter(|&i| i != 2).collect();
+        expect.insert(0, 2);
+        assert_eq!(s.indices, expect);
+        assert!(farthest_point_sampling(&p, 301, 0).is_err());
+        assert!(farthest_point_sampling(&p, 1, 300).is_err());
+        assert!(farthest_point_sampling(&[DVec3::NAN], 1, 0).is_err());
     }
 }

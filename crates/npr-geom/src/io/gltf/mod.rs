@@ -6,10 +6,12 @@
 //! mesh and all frames of all clips share one [`FaceList`](crate::FaceList).
 //!
 //! Supported: triangle, strip and fan primitives; node hierarchies with TRS or matrix transforms;
-//! skins with up to any number of `JOINTS_n`/`WEIGHTS_n` sets; LINEAR, STEP and CUBICSPLINE
-//! translation, rotation and scale channels. Not supported (rejected with an error naming the
-//! element): point and line primitives, sparse accessors, accessors without a bufferView,
-//! compressed meshes. Morph targets and their weight channels are ignored.
+//! skins with any number of `JOINTS_n`/`WEIGHTS_n` sets; LINEAR, STEP and CUBICSPLINE
+//! translation, rotation and scale channels; quantized (normalized integer) attributes. Not
+//! supported (rejected with an error naming the element): point and line primitives, sparse
+//! accessors, accessors without a bufferView, required extensions other than material, texture,
+//! light and quantization ones (mesh compression, instancing). Morph targets and their weight
+//! channels are ignored.
 
 mod accessor;
 mod animation;
@@ -347,26 +349,10 @@ impl Rig {
 /// Parses and validates the glTF JSON.
 fn parse_document(ctx: Ctx<'_>, json: &[u8]) -> Result<gltf::Document> {
     let json = json.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(json);
-    let root: gltf::json::Root = gltf::json::deserialize::from_slice(json)
+    let mut root: gltf::json::Root = gltf::json::deserialize::from_slice(json)
         .map_err(|e| ctx.err("JSON", format!("{e}; the file is not valid glTF JSON")))?;
-    // gltf-json's validation indexes the POSITION accessor without a bounds check and would panic.
-    for (m, mesh) in root.meshes.iter().enumerate() {
-        for (p, primitive) in mesh.primitives.iter().enumerate() {
-            let position = primitive
-                .attributes
-                .get(&Checked::Valid(gltf::Semantic::Positions));
-            if let Some(index) = position.filter(|i| i.value() >= root.accessors.len()) {
-                return Err(ctx.err(
-                    format!("mesh {m} primitive {p} attribute POSITION"),
-                    format!(
-                        "refers to accessor {} but the file has {} accessors; the file is corrupted",
-                        index.value(),
-                        root.accessors.len()
-                    ),
-                ));
-            }
-        }
-    }
+    check_required_extensions(ctx, &mut root)?;
+    check_unvalidated(ctx, &root)?;
     gltf::Document::from_json(root).map_err(|e| match e {
         gltf::Error::Validation(errors) => {
             let element = errors
@@ -388,6 +374,88 @@ fn parse_document(ctx: Ctx<'_>, json: &[u8]) -> Result<gltf::Document> {
     })
 }
 
+/// Extensions that leave geometry, skins and animation alone (materials, textures, lights) or
+/// that the accessor decoder handles (quantized attributes).
+fn extension_is_harmless(name: &str) -> bool {
+    [
+        "KHR_materials_",
+        "KHR_texture_",
+        "EXT_texture_",
+        "MSFT_texture_",
+    ]
+    .iter()
+    .any(|prefix| name.starts_with(prefix))
+        || matches!(name, "KHR_lights_punctual" | "KHR_mesh_quantization")
+}
+
+/// Rejects files that require an extension changing how geometry is stored (compression,
+/// instancing, …) and drops the harmless ones from `extensionsRequired`, which gltf-json would
+/// otherwise reject because this build enables none of its extension features.
+fn check_required_extensions(ctx: Ctx<'_>, root: &mut gltf::json::Root) -> Result<()> {
+    if let Some(name) = root
+        .extensions_required
+        .iter()
+        .find(|name| !extension_is_harmless(name))
+    {
+        return Err(ctx.err(
+            "extensionsRequired",
+            format!(
+                "the file requires the extension {name}, which npr cannot read; export the file without it (for example without mesh compression)"
+            ),
+        ));
+    }
+    root.extensions_required.clear();
+    Ok(())
+}
+
+/// Checks the references that gltf-json 1.4.1 leaves unchecked but the `gltf` wrappers unwrap:
+/// its validation indexes the POSITION accessor unchecked, and it never validates animation
+/// channel targets.
+fn check_unvalidated(ctx: Ctx<'_>, root: &gltf::json::Root) -> Result<()> {
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            let position = primitive
+                .attributes
+                .get(&Checked::Valid(gltf::Semantic::Positions));
+            if let Some(index) = position.filter(|i| i.value() >= root.accessors.len()) {
+                return Err(ctx.err(
+                    format!("mesh {m} primitive {p} attribute POSITION"),
+                    format!(
+                        "refers to accessor {} but the file has {} accessors; the file is corrupted",
+                        index.value(),
+                        root.accessors.len()
+                    ),
+                ));
+            }
+        }
+    }
+    for (a, animation) in root.animations.iter().enumerate() {
+        for (c, channel) in animation.channels.iter().enumerate() {
+            let element = || match &animation.name {
+                Some(name) => format!("animation '{name}' channel {c} target"),
+                None => format!("animation {a} channel {c} target"),
+            };
+            let node = channel.target.node.value();
+            if node >= root.nodes.len() {
+                return Err(ctx.err(
+                    element(),
+                    format!(
+                        "refers to node {node} but the file has {} nodes; the file is corrupted",
+                        root.nodes.len()
+                    ),
+                ));
+            }
+            if let Checked::Invalid = channel.target.path {
+                return Err(ctx.err(
+                    element(),
+                    "the path is not translation, rotation, scale or weights; the file is corrupted",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A node's stored transform, checked for finite values and a usable rotation.
 fn load_local(ctx: Ctx<'_>, node: &gltf::Node<'_>) -> Result<Local> {
     let element = || format!("node {}", node.index());
@@ -401,7 +469,7 @@ fn load_local(ctx: Ctx<'_>, node: &gltf::Node<'_>) -> Result<Local> {
             scale,
         } => {
             let rotation = DQuat::from_array(rotation.map(f64::from));
-            if !(rotation.length() > 0.0) {
+            if rotation.length() == 0.0 {
                 return Err(ctx.err(
                     element(),
                     "the rotation is the zero quaternion; use a unit quaternion",
@@ -634,7 +702,7 @@ fn add_primitive(
 /// specification defines); `None` when the count does not make whole triangles.
 fn triangulate(mode: Mode, indices: &[u32]) -> Option<Vec<[u32; 3]>> {
     match mode {
-        Mode::Triangles if indices.len() % 3 == 0 => Some(
+        Mode::Triangles if indices.len().is_multiple_of(3) => Some(
             indices
                 .chunks_exact(3)
                 .map(|t| [t[0], t[1], t[2]])
@@ -705,7 +773,7 @@ mod tests {
             ty: &str,
             extra: &str,
         ) -> usize {
-            while self.bin.len() % 4 != 0 {
+            while !self.bin.len().is_multiple_of(4) {
                 self.bin.push(0);
             }
             let offset = self.bin.len();
@@ -749,7 +817,32 @@ mod tests {
         }
     }
 
-    fn write_temp(name: &str, bytes: &[u8]) -> PathBuf {
+    /// A file in its own temporary folder, removed with the folder on drop.
+    struct Temp(PathBuf);
+
+    impl std::ops::Deref for Temp {
+        type Target = Path;
+        fn deref(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl AsRef<Path> for Temp {
+        fn as_ref(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for Temp {
+        fn drop(&mut self) {
+            if let Some(dir) = self.0.parent() {
+                // Best effort: a leftover temporary folder is harmless.
+                let _ = std::fs::remove_dir_all(dir);
+            }
+        }
+    }
+
+    fn write_temp(name: &str, bytes: &[u8]) -> Temp {
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
         let dir = std::env::temp_dir().join(format!(
             "npr-gltf-unit-{}-{}",
@@ -759,7 +852,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(name);
         std::fs::write(&path, bytes).unwrap();
-        path
+        Temp(path)
     }
 
     fn gltf_error(result: Result<GltfAsset>) -> (String, String) {
@@ -1030,6 +1123,20 @@ mod tests {
             message.contains("run past the end of bufferView 0"),
             "{message}"
         );
+    }
+
+    #[test]
+    fn handles_required_extensions() {
+        let with = |names: &str| {
+            triangle(5, "").replacen('{', &format!(r#"{{"extensionsRequired":[{names}],"#), 1)
+        };
+        let unlit = with(r#""KHR_materials_unlit","KHR_mesh_quantization""#);
+        GltfAsset::open(write_temp("unlit.gltf", unlit.as_bytes())).unwrap();
+        let draco = with(r#""KHR_materials_unlit","KHR_draco_mesh_compression""#);
+        let (element, message) =
+            gltf_error(GltfAsset::open(write_temp("draco.gltf", draco.as_bytes())));
+        assert_eq!(element, "extensionsRequired");
+        assert!(message.contains("KHR_draco_mesh_compression"), "{message}");
     }
 
     #[test]

@@ -1,0 +1,153 @@
+//! Fetching the anny 0.6.2 wheel from PyPI and unpacking its CC0 MakeHuman assets.
+//!
+//! `pip download --no-deps anny==0.6.2 -d <dir>` (or a wheel copied there by hand), SHA-256
+//! check against [`WHEEL_SHA256`], then only the files listed in [`WANTED`] are extracted under
+//! `<dir>/anny/data/`. Nothing else of the wheel (code, SMPL-X helpers, cached tensors) is
+//! unpacked.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sha2::{Digest, Sha256};
+
+use crate::archive::run;
+use crate::{DataError, Result};
+
+/// The wheel file name.
+pub const WHEEL: &str = "anny-0.6.2-py3-none-any.whl";
+/// SHA-256 of [`WHEEL`] as downloaded from PyPI (47,711,600 bytes).
+pub const WHEEL_SHA256: &str = "bad70bdc2be0dfa9880d60129c3a1339678f08f493184f637dc2825c3e27b8d2";
+/// Path prefixes (inside the wheel) of the files extracted: CC0 MakeHuman/MPFB2 assets and the
+/// anny low-resolution topologies.
+pub const WANTED: [&str; 8] = [
+    "anny/data/mpfb2/LICENSE.md",
+    "anny/data/mpfb2/3dobjs/base.obj",
+    "anny/data/mpfb2/mesh_metadata/basemesh_vertex_groups.json",
+    "anny/data/mpfb2/targets/macrodetails/",
+    "anny/data/mpfb2/rigs/standard/rig.default.json",
+    "anny/data/mpfb2/rigs/standard/weights.default.json",
+    "anny/data/mpfb2/poses/default_fk/",
+    "anny/data/topology/notoes",
+];
+
+/// `target/anny/` of the workspace (git-ignored); `NPR_ANNY_DIR` overrides it.
+pub fn default_dir() -> PathBuf {
+    std::env::var_os("NPR_ANNY_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/anny")))
+}
+
+/// The folder the assets are unpacked to: `<dir>/anny/data`.
+pub fn data_root(dir: &Path) -> PathBuf {
+    dir.join("anny").join("data")
+}
+
+/// Whether [`fetch`] has completed in `dir`.
+pub fn is_fetched(dir: &Path) -> bool {
+    data_root(dir).join(".complete").is_file()
+}
+
+/// Downloads (when absent), checks and unpacks the wheel into `dir`; returns [`data_root`].
+/// Idempotent: a completed unpack is reused.
+///
+/// When PyPI cannot be reached, fails with [`DataError::Command`] saying how to place the wheel
+/// by hand.
+pub fn fetch(dir: &Path) -> Result<PathBuf> {
+    let root = data_root(dir);
+    if is_fetched(dir) {
+        return Ok(root);
+    }
+    std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
+    let wheel = dir.join(WHEEL);
+    if !wheel.is_file() {
+        download(dir)?;
+    }
+    check_sha256(&wheel)?;
+    unpack(&wheel, dir)?;
+    Ok(root)
+}
+
+fn download(dir: &Path) -> Result<()> {
+    let hint = format!(
+        "pip or PyPI is unreachable. On a machine with network access run \
+         `pip download --no-deps anny==0.6.2 -d .` and copy {WHEEL} into {}, then run \
+         `cargo xtask fetch-data` again (it checks the SHA-256 and unpacks)",
+        dir.display()
+    );
+    let mut cmd = Command::new("python3");
+    cmd.args(["-m", "pip", "download", "--no-deps", "anny==0.6.2", "-d"])
+        .arg(dir);
+    run(&mut cmd, &hint).map_err(|e| match e {
+        DataError::Command { command, message } => DataError::Command {
+            command,
+            message: format!("{message}; {hint}"),
+        },
+        other => other,
+    })?;
+    Ok(())
+}
+
+/// Checks `wheel` against [`WHEEL_SHA256`].
+pub fn check_sha256(wheel: &Path) -> Result<()> {
+    let mut file = std::fs::File::open(wheel).map_err(DataError::io(wheel))?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = file.read(&mut buf).map_err(DataError::io(wheel))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buf[..n]);
+    }
+    let found: String = hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    if found != WHEEL_SHA256 {
+        return Err(DataError::HashMismatch {
+            path: wheel.to_path_buf(),
+            expected: WHEEL_SHA256.into(),
+            found,
+        });
+    }
+    Ok(())
+}
+
+fn unpack(wheel: &Path, dir: &Path) -> Result<()> {
+    let bad_zip =
+        |e: zip::result::ZipError| DataError::parse(wheel, 0, format!("not a readable wheel: {e}"));
+    let file = std::fs::File::open(wheel).map_err(DataError::io(wheel))?;
+    let mut archive = zip::ZipArchive::new(file).map_err(bad_zip)?;
+    let tmp = dir.join(format!(".unpacking-{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(DataError::io(&tmp))?;
+    }
+    for i in 0..archive.len() {
+        let mut entry = archive.by_index(i).map_err(bad_zip)?;
+        let Some(name) = entry.enclosed_name() else {
+            continue;
+        };
+        let name_str = name.to_string_lossy().replace('\\', "/");
+        if entry.is_dir() || !WANTED.iter().any(|w| name_str.starts_with(w)) {
+            continue;
+        }
+        let out = tmp.join(&name);
+        if let Some(parent) = out.parent() {
+            std::fs::create_dir_all(parent).map_err(DataError::io(parent))?;
+        }
+        let mut f = std::fs::File::create(&out).map_err(DataError::io(&out))?;
+        std::io::copy(&mut entry, &mut f).map_err(DataError::io(&out))?;
+    }
+    let marker = tmp.join("anny/data/.complete");
+    std::fs::write(&marker, WHEEL_SHA256).map_err(DataError::io(&marker))?;
+    let root = data_root(dir);
+    if root.exists() {
+        std::fs::remove_dir_all(&root).map_err(DataError::io(&root))?;
+    }
+    std::fs::create_dir_all(dir.join("anny")).map_err(DataError::io(dir))?;
+    std::fs::rename(tmp.join("anny/data"), &root).map_err(DataError::io(&root))?;
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(())
+}

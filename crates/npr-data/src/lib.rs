@@ -1,0 +1,34 @@
+//! # npr-data
+//!
+//! The data sets of npr. Everything is a [`PoseSet`]: one template [`TriMesh`](npr_geom::TriMesh)
+//! and N posed variations in the template's vertex order, sharing its
+//! [`FaceList`](npr_geom::FaceList).
+//!
+//! - [`PoseSet`] constructors: a folder of OBJs, a glTF animation, generated meshes
+//! - [`cache`]: a checksummed little-endian binary cache, written atomically
+//! - [`sumner`]: the Sumner & Popović deformation-transfer sets with their pose-wise references
+//!   (cat→lion, horse→elephant)
+//! - [`lbs`]: rigged meshes with exact linear-blend-skinning ground truth (wolf, cow,
+//!   cheburashka)
+//! - [`characters`]: the Khronos glTF characters sampled into pose sets
+//!
+//! Shared data is read from [`DataPaths`] and never copied into the repository; archives are
+//! unpacked by [`archive`] into a git-ignored cache.
+
+mod error;
+mod naming;
+mod pose_set;
+
+pub mod anny;
+pub mod archive;
+pub mod cache;
+pub mod characters;
+pub mod lbs;
+pub mod paths;
+pub mod skinning;
+pub mod sumner;
+
+pub use error::{DataError, Result};
+pub use naming::{first_number, natural_cmp};
+pub use paths::DataPaths;
+pub use pose_set::PoseSet;

@@ -1,0 +1,2 @@
+//! Benchmarks of npr-poisson (written in step 3).
+fn main() {}

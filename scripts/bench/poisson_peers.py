@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""Peers of npr-poisson's sparse Cholesky: factor and solve the exact matrices Rust factors.
+
+Runs the Rust example first (it exports the reduced Poisson matrix L[1.., 1..] of each
+benchmark mesh as Matrix Market and times faer on it), then times, in the same run and on the
+same matrices:
+
+- scipy.sparse.linalg.splu (SuperLU), with its default COLAMD ordering and in symmetric mode
+  (MMD on A^T + A, no pivoting), the usual setting for an SPD matrix;
+- CHOLMOD through scikit-sparse (supernodal, its default AMD/METIS ordering choice), when
+  importable.
+
+Protocol (both sides): one warm-up run, then the MINIMUM over REPEATS runs, in milliseconds
+(the machine is shared, so the minimum is the least noisy statistic); solves use random
+right-hand sides with 3 and 24 columns (1 and 8 poses of x, y, z).
+
+Setup (once):
+    python3 -m venv scripts/bench/.venv
+    apt-get update && apt-get install -y libsuitesparse-dev libopenblas0-pthread
+    scripts/bench/.venv/bin/pip install numpy scipy scikit-sparse==0.4.16
+    cargo build --release -p npr-poisson --example export_system
+
+Usage:
+    scripts/bench/.venv/bin/python scripts/bench/poisson_peers.py [--repeats N] [--out DIR]
+
+Prints a Markdown table with the ratios peer time / faer time (above 1: faer is faster).
+"""
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+import scipy.io
+import scipy.sparse
+import scipy.sparse.linalg
+
+ROOT = Path(__file__).resolve().parents[2]
+
+try:
+    import sksparse
+    import sksparse.cholmod as cholmod
+except ImportError as e:  # pragma: no cover - optional peer
+    cholmod = None
+    CHOLMOD_ERROR = str(e)
+
+
+def best(repeats, f):
+    f()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f()
+        times.append((time.perf_counter() - t) * 1e3)
+    return min(times)
+
+
+def blas_libraries():
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return "unknown"
+    libs = sorted({line.split()[-1].rsplit("/", 1)[-1] for line in maps.splitlines()
+                   if "blas" in line.lower() or "lapack" in line.lower()})
+    return ", ".join(libs)
+
+
+def peers(name, path, repeats):
+    a = scipy.io.mmread(path).tocsc()
+    n = a.shape[0]
+    rng = np.random.default_rng(0)
+    rhs = {k: rng.uniform(-1.0, 1.0, size=(n, k)) for k in (3, 24)}
+    out = {"n": n}
+
+    out["splu_factor_ms"] = best(repeats, lambda: scipy.sparse.linalg.splu(a))
+    lu = scipy.sparse.linalg.splu(a)
+    for k, b in rhs.items():
+        out[f"splu_solve{k}_ms"] = best(repeats, lambda b=b: lu.solve(b))
+    sym = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    out["splu_sym_factor_ms"] = best(repeats, lambda: scipy.sparse.linalg.splu(a, **sym))
+    lus = scipy.sparse.linalg.splu(a, **sym)
+    for k, b in rhs.items():
+        out[f"splu_sym_solve{k}_ms"] = best(repeats, lambda b=b: lus.solve(b))
+    out["splu_sym_nnz"] = int(lus.L.nnz)
+    x = lus.solve(rhs[3])
+    out["splu_sym_residual"] = float(np.abs(rhs[3] - a @ x).max() / np.abs(rhs[3]).max())
+
+    if cholmod is not None:
+        out["cholmod_analyze_factor_ms"] = best(repeats, lambda: cholmod.cholesky(a))
+        f = cholmod.cholesky(a)
+        out["cholmod_factor_ms"] = best(repeats, lambda: f.cholesky_inplace(a))
+        for k, b in rhs.items():
+            out[f"cholmod_solve{k}_ms"] = best(repeats, lambda b=b: f.solve_A(b))
+        x = f.solve_A(rhs[3])
+        out["cholmod_residual"] = float(np.abs(rhs[3] - a @ x).max() / np.abs(rhs[3]).max())
+        out["cholmod_factor_nnz"] = int(f.L().nnz)
+    print(f"{name}: {json.dumps(out)}", file=sys.stderr)
+    return out
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--out", type=Path, default=ROOT / "target" / "poisson-peers")
+    parser.add_argument("--skip-rust", action="store_true", help="reuse OUT/rust.json and the .mtx files")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    if not args.skip_rust:
+        exe = ROOT / "target" / "release" / "examples" / "export_system"
+        subprocess.run([str(exe), str(args.out), str(args.repeats)], check=True)
+    rust = json.loads((args.out / "rust.json").read_text())
+    meshes = [k for k in rust if isinstance(rust[k], dict)]
+    results = {name: peers(name, args.out / f"{name}.mtx", args.repeats) for name in meshes}
+
+    print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+          f"scikit-sparse {getattr(sksparse, '__version__', 'n/a') if cholmod else 'unavailable: ' + CHOLMOD_ERROR}, "
+          f"BLAS loaded: {blas_libraries()}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
+          f"rayon threads {rust['threads']}, min over {args.repeats} runs")
+    print()
+    print("| mesh (n) | step | faer | splu (COLAMD) | splu (symmetric) | CHOLMOD | CHOLMOD / faer |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
+    rows = [
+        ("analyze + factor", "analyze_factor_ms", "splu_factor_ms", "splu_sym_factor_ms", "cholmod_analyze_factor_ms"),
+        ("numeric factor", "factor_ms", None, None, "cholmod_factor_ms"),
+        ("solve, 3 rhs", "solve3_ms", "splu_solve3_ms", "splu_sym_solve3_ms", "cholmod_solve3_ms"),
+        ("solve, 24 rhs", "solve24_ms", "splu_solve24_ms", "splu_sym_solve24_ms", "cholmod_solve24_ms"),
+    ]
+    for name in meshes:
+        r, p = rust[name], results[name]
+        for label, rk, s1, s2, ck in rows:
+            cells = [f"{r[rk]:.2f}"]
+            for key in (s1, s2, ck):
+                cells.append(f"{p[key]:.2f}" if key and key in p else "–")
+            ratio = f"{p[ck] / r[rk]:.2f}" if ck in p else "–"
+            print(f"| {name} ({r['n']}) | {label} | " + " | ".join(cells) + f" | {ratio} |")
+        print(f"| {name} ({r['n']}) | factor nnz | {r['factor_nnz']} | – | {p['splu_sym_nnz']} (L) | "
+              f"{p.get('cholmod_factor_nnz', '–')} | – |")
+    print()
+    print("| mesh | faer pipeline, 1 pose (J → V) | faer pipeline, 8 poses | faer residual | splu residual | CHOLMOD residual |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for name in meshes:
+        r, p = rust[name], results[name]
+        print(f"| {name} | {r['pipeline1_ms']:.2f} | {r['pipeline8_ms']:.2f} | {r['residual']:.1e} | "
+              f"{p['splu_sym_residual']:.1e} | {p.get('cholmod_residual', float('nan')):.1e} |")
+
+
+if __name__ == "__main__":
+    main()
