@@ -22,7 +22,9 @@ use std::sync::Arc;
 use glam::DVec3;
 
 use crate::ops::is_degenerate_triangle;
-use crate::topology::{component_sizes, face_components, weld_representatives};
+use crate::topology::{
+    component_sizes, face_components, referenced_vertices, weld_representatives,
+};
 use crate::{FaceList, GeomError, Result, TriMesh};
 
 /// What [`clean`] does.
@@ -200,11 +202,7 @@ pub fn clean(mesh: &TriMesh, options: &CleanOptions) -> Result<CleanedMesh> {
             .unzip();
     }
 
-    let mut used = vec![false; n];
-    faces
-        .iter()
-        .flatten()
-        .for_each(|&v| used[v as usize] = true);
+    let used = referenced_vertices(&faces, n);
     let mut old_to_new = vec![None; n];
     let mut new_to_old = Vec::new();
     for v in 0..n {

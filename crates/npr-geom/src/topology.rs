@@ -72,6 +72,16 @@ pub(crate) fn weld_representatives(positions: &[DVec3], tolerance: f64) -> Vec<u
     (0..positions.len() as u32).map(|i| sets.find(i)).collect()
 }
 
+/// Whether each of `vertex_count` vertices is used by some face.
+pub(crate) fn referenced_vertices(faces: &[[u32; 3]], vertex_count: usize) -> Vec<bool> {
+    let mut used = vec![false; vertex_count];
+    faces
+        .iter()
+        .flatten()
+        .for_each(|&v| used[v as usize] = true);
+    used
+}
+
 /// Component label (the smallest vertex index in the component) of every face, where faces are
 /// connected when they share a vertex.
 pub(crate) fn face_components(faces: &[[u32; 3]], vertex_count: usize) -> Vec<u32> {

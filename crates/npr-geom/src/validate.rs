@@ -14,7 +14,9 @@ use std::collections::HashMap;
 use std::fmt;
 
 use crate::ops::{is_degenerate_triangle, triangle_double_area};
-use crate::topology::{component_sizes, edge_faces, face_components, weld_representatives};
+use crate::topology::{
+    component_sizes, edge_faces, face_components, referenced_vertices, weld_representatives,
+};
 use crate::{Aabb, GeomError, Result, TriMesh};
 
 /// Which defects [`ValidationReport::check`] treats as errors.
@@ -249,11 +251,7 @@ pub fn validate(mesh: &TriMesh, options: &ValidationOptions) -> ValidationReport
         })
         .collect();
 
-    let mut referenced = vec![false; n];
-    faces
-        .iter()
-        .flatten()
-        .for_each(|&v| referenced[v as usize] = true);
+    let referenced = referenced_vertices(faces, n);
     let unreferenced_vertices = (0..n as u32).filter(|&v| !referenced[v as usize]).collect();
 
     let tolerance = options.duplicate_tolerance * bounding_box.diagonal();
