@@ -26,9 +26,15 @@ Usage:
 Prints a Markdown table with the ratios peer time / faer time (above 1: faer is faster).
 """
 
+import os
+
+# Single-threaded peers by default (set before numpy, scipy and CHOLMOD load their BLAS), so the
+# comparison with faer's single-threaded solve is like for like; --threads changes it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import json
-import os
 import platform
 import subprocess
 import sys
@@ -52,13 +58,24 @@ except ImportError as e:  # pragma: no cover - optional peer
 
 
 def best(repeats, f):
+    """Minimum wall time in ms over `repeats` runs after a warm-up (CPU time: see best_cpu)."""
+    return _best(repeats, f)[0]
+
+
+def best_cpu(repeats, f):
+    """Minimum CPU time of this thread in ms (not inflated by other processes; single-threaded f)."""
+    return _best(repeats, f)[1]
+
+
+def _best(repeats, f):
     f()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         f()
-        times.append((time.perf_counter() - t) * 1e3)
-    return min(times)
+        wall.append((time.perf_counter() - t) * 1e3)
+        cpu.append((time.thread_time() - c) * 1e3)
+    return min(wall), min(cpu)
 
 
 def blas_libraries():
@@ -78,25 +95,28 @@ def peers(name, path, repeats):
     rhs = {k: rng.uniform(-1.0, 1.0, size=(n, k)) for k in (3, 24)}
     out = {"n": n}
 
-    out["splu_factor_ms"] = best(repeats, lambda: scipy.sparse.linalg.splu(a))
+    def both(key, f):
+        out[key], out[key.replace("_ms", "_cpu_ms")] = _best(repeats, f)
+
+    both("splu_factor_ms", lambda: scipy.sparse.linalg.splu(a))
     lu = scipy.sparse.linalg.splu(a)
     for k, b in rhs.items():
-        out[f"splu_solve{k}_ms"] = best(repeats, lambda b=b: lu.solve(b))
+        both(f"splu_solve{k}_ms", lambda b=b: lu.solve(b))
     sym = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    out["splu_sym_factor_ms"] = best(repeats, lambda: scipy.sparse.linalg.splu(a, **sym))
+    both("splu_sym_factor_ms", lambda: scipy.sparse.linalg.splu(a, **sym))
     lus = scipy.sparse.linalg.splu(a, **sym)
     for k, b in rhs.items():
-        out[f"splu_sym_solve{k}_ms"] = best(repeats, lambda b=b: lus.solve(b))
+        both(f"splu_sym_solve{k}_ms", lambda b=b: lus.solve(b))
     out["splu_sym_nnz"] = int(lus.L.nnz)
     x = lus.solve(rhs[3])
     out["splu_sym_residual"] = float(np.abs(rhs[3] - a @ x).max() / np.abs(rhs[3]).max())
 
     if cholmod is not None:
-        out["cholmod_analyze_factor_ms"] = best(repeats, lambda: cholmod.cholesky(a))
+        both("cholmod_analyze_factor_ms", lambda: cholmod.cholesky(a))
         f = cholmod.cholesky(a)
-        out["cholmod_factor_ms"] = best(repeats, lambda: f.cholesky_inplace(a))
+        both("cholmod_factor_ms", lambda: f.cholesky_inplace(a))
         for k, b in rhs.items():
-            out[f"cholmod_solve{k}_ms"] = best(repeats, lambda b=b: f.solve_A(b))
+            both(f"cholmod_solve{k}_ms", lambda b=b: f.solve_A(b))
         x = f.solve_A(rhs[3])
         out["cholmod_residual"] = float(np.abs(rhs[3] - a @ x).max() / np.abs(rhs[3]).max())
         out["cholmod_factor_nnz"] = int(f.L().nnz)

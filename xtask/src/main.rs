@@ -27,6 +27,21 @@ enum Task {
     /// Download the anny 0.6.2 wheel from PyPI (`pip download --no-deps`), check its SHA-256 and
     /// unpack its CC0 MakeHuman body assets into target/anny/ for npr-data.
     FetchData,
+    /// Generate the seeded anny body benchmark (default identity in 300 training poses, 40 test
+    /// identities in 300 test poses with ground truth) as npr-data pose caches; with --assets,
+    /// regenerate the small embedded subset in assets/body/ instead.
+    MakeBodyBenchmark {
+        /// Output folder (default target/body-benchmark/, or target/body-benchmark-reduced/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Use the 1229-vertex topology notoes_collapse10pc instead of the 13380-vertex body.
+        #[arg(long)]
+        reduced: bool,
+        /// Write the embedded default (reduced, 64 training poses, 2 test identities × 16
+        /// poses) into assets/body/.
+        #[arg(long)]
+        assets: bool,
+    },
 }
 
 /// (file stem, major, minor) of the benchmark tori; must match `mesh()` in the npr-geom bench.
@@ -41,6 +56,11 @@ fn main() -> Result<()> {
         Task::ExportGoldenMeshes => export_golden_meshes(),
         Task::ExportBenchMeshes => export_bench_meshes(),
         Task::FetchData => fetch_data(),
+        Task::MakeBodyBenchmark {
+            out,
+            reduced,
+            assets,
+        } => make_body_benchmark(out, reduced, assets),
     }
 }
 
@@ -95,5 +115,56 @@ fn fetch_data() -> Result<()> {
         )
     })?;
     println!("anny CC0 assets unpacked in {}", root.display());
+    Ok(())
+}
+
+fn make_body_benchmark(out: Option<PathBuf>, reduced: bool, assets: bool) -> Result<()> {
+    use npr_data::anny::benchmark::{BenchmarkConfig, make_benchmark};
+    use npr_data::anny::{AnnyModel, fetch};
+    let dir = fetch::default_dir();
+    let root = fetch::fetch(&dir).with_context(|| {
+        format!(
+            "the anny assets are needed in {}; run `cargo xtask fetch-data`",
+            dir.display()
+        )
+    })?;
+    let start = std::time::Instant::now();
+    let model = AnnyModel::load(&root)?;
+    println!("model loaded in {:.1} s", start.elapsed().as_secs_f64());
+    if assets {
+        let dir = out.unwrap_or_else(npr_data::embedded::assets_dir);
+        let files = npr_data::embedded::write_default_body(&model, &dir)?;
+        let total: u64 = files.iter().map(|f| f.bytes).sum();
+        for f in &files {
+            println!("{}: {} bytes", f.path.display(), f.bytes);
+        }
+        println!(
+            "embedded body: {} files, {total} bytes, {:.1} s",
+            files.len(),
+            start.elapsed().as_secs_f64()
+        );
+        return Ok(());
+    }
+    let config = BenchmarkConfig {
+        reduced,
+        ..BenchmarkConfig::default()
+    };
+    let out = out.unwrap_or_else(|| {
+        workspace_root().join(if reduced {
+            "target/body-benchmark-reduced"
+        } else {
+            "target/body-benchmark"
+        })
+    });
+    let report = make_benchmark(&model, &config, &out)?;
+    println!(
+        "{}: {} files, {} vertices / {} faces per mesh, {:.1} MB, {:.1} s (generation and writing)",
+        out.display(),
+        report.files.len(),
+        report.vertices,
+        report.faces,
+        report.total_bytes() as f64 / 1e6,
+        report.seconds
+    );
     Ok(())
 }

@@ -11,6 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+mod render;
 mod report;
 
 /// Neural pose representation: learn, transfer and generate poses of 3D meshes.
@@ -27,12 +28,16 @@ enum Command {
     /// glTF files, how far each clip moves the mesh. Writes the cleaned, normalized meshes and
     /// their keypoints as OBJ files.
     Report(report::ReportArgs),
+    /// Render meshes to a PNG: shaded views side by side, back faces tinted, optionally a
+    /// wireframe and the frames of an animation clip.
+    Render(render::RenderArgs),
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Report(args) => report::run(&args),
+        Command::Render(args) => render::run(&args),
     }
 }
 

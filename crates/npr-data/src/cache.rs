@@ -184,7 +184,7 @@ fn swap_words(bytes: &mut [u8], word: usize) {
     }
 }
 
-fn decode(path: &Path, bytes: &[u8]) -> Result<PoseSet> {
+pub(crate) fn decode(path: &Path, bytes: &[u8]) -> Result<PoseSet> {
     let malformed = |message: String| DataError::CacheMalformed {
         path: path.to_path_buf(),
         message,

@@ -11,10 +11,13 @@
 //! - [`lbs`]: rigged meshes with exact linear-blend-skinning ground truth (wolf, cow,
 //!   cheburashka)
 //! - [`characters`]: the Khronos glTF characters sampled into pose sets
+//! - [`anny`]: the CC0 MakeHuman body (identities, poses, low-resolution topologies, the body
+//!   benchmark); [`embedded::default_body`]: its small committed subset under `assets/body/`
 //!
 //! Shared data is read from [`DataPaths`] and never copied into the repository; archives are
 //! unpacked by [`archive`] into a git-ignored cache.
 
+mod cache_gz;
 mod error;
 mod naming;
 mod pose_set;
@@ -23,6 +26,7 @@ pub mod anny;
 pub mod archive;
 pub mod cache;
 pub mod characters;
+pub mod embedded;
 pub mod lbs;
 pub mod paths;
 pub mod skinning;

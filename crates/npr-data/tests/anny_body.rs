@@ -2,7 +2,10 @@
 
 use std::sync::OnceLock;
 
-use npr_data::anny::{AnnyModel, BODY_VERTICES, MacroParams, fetch};
+use npr_data::anny::pose_stats::{Regions, pose_statistics};
+use npr_data::anny::{
+    AnnyModel, BODY_VERTICES, IdentitySampler, MacroParams, RACES, fetch, read_target,
+};
 
 fn model() -> Option<&'static AnnyModel> {
     static MODEL: OnceLock<Option<AnnyModel>> = OnceLock::new();
@@ -35,31 +38,83 @@ fn body_mesh_and_weights() {
 }
 
 #[test]
-fn default_identity_is_the_rest_mesh() {
+fn default_identity_is_base_plus_the_average_race() {
     let Some(m) = model() else { return };
     let id = m.identity(&MacroParams::default()).unwrap();
-    let max = id
+    // MakeHuman's default: base + Σ over races and genders of 1/6 · <race>-<gender>-young (the
+    // universal young/average targets are empty).
+    let mut expected = m.base().positions().to_vec();
+    for race in RACES {
+        for gender in ["female", "male"] {
+            let path = m
+                .root()
+                .join(format!("mpfb2/targets/macrodetails/{race}-{gender}-young.target.gz"));
+            for (v, d) in read_target(&path).unwrap() {
+                expected[v as usize] += d / 6.0;
+            }
+        }
+    }
+    let err = id
+        .positions()
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max);
+    assert!(err < 1e-12, "{err}");
+    let offset = id
         .positions()
         .iter()
         .zip(m.body().positions())
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f64::max);
-    assert!(max < 1e-12, "{max}");
-    // Another identity moves the body.
-    let other = MacroParams {
-        gender: 1.0,
-        age: 0.8,
-        muscle: 0.7,
-        weight: 0.3,
+    eprintln!("default identity vs raw base.obj body: max offset {offset:.3} dm");
+}
+
+#[test]
+fn height_weight_and_proportions_move_the_body() {
+    let Some(m) = model() else { return };
+    let h = |height| {
+        let p = MacroParams {
+            height,
+            ..MacroParams::default()
+        };
+        m.identity(&p).unwrap().bounding_box().extent().y
     };
-    let moved = m.identity(&other).unwrap();
-    let shift = moved
+    let (short, mid, tall) = (h(0.0), h(0.5), h(1.0));
+    eprintln!("body height at height 0 / 0.5 / 1: {short:.2} / {mid:.2} / {tall:.2} dm");
+    assert!(short < mid - 0.5 && tall > mid + 0.5);
+    let heavy = MacroParams {
+        weight: 1.0,
+        ..MacroParams::default()
+    };
+    let w = |p: &MacroParams| m.identity(p).unwrap().bounding_box().extent().x;
+    assert!(w(&heavy) > w(&MacroParams::default()));
+    let other = MacroParams {
+        proportions: 1.0,
+        ..MacroParams::default()
+    };
+    let shift = m
+        .identity(&other)
+        .unwrap()
         .positions()
         .iter()
-        .zip(m.body().positions())
+        .zip(m.identity(&MacroParams::default()).unwrap().positions())
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f64::max);
     assert!(shift > 0.05, "{shift}");
+    assert!(m.identity(&MacroParams { age: 2.0, ..other }).is_err());
+}
+
+#[test]
+fn sampled_identities_are_valid_bodies() {
+    let Some(m) = model() else { return };
+    let ids = IdentitySampler::new(5).test_identities(1, 2);
+    for p in &ids {
+        let body = m.identity(p).unwrap();
+        let e = body.bounding_box().extent();
+        // An adult: between 1.3 and 2.2 m tall (decimetres), not degenerate.
+        assert!(e.y > 13.0 && e.y < 22.0, "{p:?}: {e}");
+    }
 }
 
 #[test]
@@ -79,4 +134,20 @@ fn same_seed_same_poses() {
         let d = pose.bounding_box().diagonal();
         assert!(d > 0.5 * rest && d < 1.5 * rest, "{d} vs {rest}");
     }
+}
+
+#[test]
+fn pose_statistics_of_plausible_poses() {
+    let Some(m) = model() else { return };
+    // 30 poses here (debug build); `cargo run --release -p npr-data --example body_poses`
+    // measures 300 (docs/data.md).
+    let set = m.pose_set(&MacroParams::default(), 30, 11).unwrap();
+    let regions = Regions::new(m.rig(), m.weights());
+    let s = pose_statistics(set.template(), set.poses(), &regions).unwrap();
+    eprintln!("{s:?}");
+    assert_eq!(s.poses_penetrating, 0.0);
+    assert_eq!(s.poses_in_capsule, 0.0);
+    assert!(s.edge_mean < 0.05 && s.edge_above_one < 0.002, "{s:?}");
+    let rest = pose_statistics(set.template(), &[set.template().clone()], &regions).unwrap();
+    assert_eq!((rest.edge_max, rest.inside_max), (0.0, 0.0));
 }

@@ -18,7 +18,11 @@
 mod error;
 mod op;
 mod solver;
+mod triangular;
 
 pub use error::{PoissonError, Result};
 pub use op::PoissonSolveOp;
-pub use solver::{DEFAULT_SOFT_PIN_WEIGHT, Element, NullSpace, PoissonSolver};
+pub use solver::{
+    DEFAULT_SOFT_PIN_WEIGHT, Element, NullSpace, PoissonSolver, SUPERNODAL_FROM_VERTICES,
+    symbolic_params,
+};

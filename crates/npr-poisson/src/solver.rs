@@ -27,8 +27,10 @@ use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError;
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering, factorize_symbolic_cholesky,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+    factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
@@ -36,6 +38,7 @@ use npr_geom::ops::{FaceGradients, FaceJacobians, cotmatrix, is_degenerate_trian
 use npr_geom::{DVec3, FaceList, TriMesh};
 use rayon::prelude::*;
 
+use crate::triangular::{KernelIndex, SimplicialFactor};
 use crate::{PoissonError, Result};
 
 /// The soft-pin weight λ of the authors' formulation.
@@ -123,16 +126,14 @@ struct Inner {
     faces: FaceList,
     /// `#F by 3`: `dblA_f · ∇φ_{f,i}`, the rows of `M G` for face `f`, one 3-vector per corner.
     weighted_grads: Vec<[[f64; 3]; 3]>,
-    /// Vertex → corner incidence (CSR): corners `3f + i` of vertex `v` are
-    /// `corners[corner_ptr[v]..corner_ptr[v + 1]]`.
-    corner_ptr: Vec<usize>,
-    corners: Vec<u32>,
     /// `L  #V by #V`, full symmetric storage.
     laplacian: SparseColMat<usize, f64>,
     /// The factorized matrix: `L[1.., 1..]` (pin) or `LᵀL + λ e₀ e₀ᵀ` (soft pin), full storage.
     system: SparseColMat<usize, f64>,
     symbolic: SymbolicCholesky<usize>,
     factor: Vec<f64>,
+    /// The row-major kernel's index of a simplicial factor (empty for a supernodal one).
+    kernel: KernelIndex,
 }
 
 impl std::fmt::Debug for PoissonSolver {
@@ -179,7 +180,6 @@ impl PoissonSolver {
                 g.map(|gi| (gi * dbl_area).to_array())
             })
             .collect();
-        let (corner_ptr, corners) = corner_incidence(mesh.faces(), n);
 
         // L = Gᵀ M G = −2 · cotmatrix; the CSR arrays of a symmetric matrix are its CSC arrays.
         let cot = cotmatrix(mesh)?;
@@ -211,10 +211,16 @@ impl PoissonSolver {
             system.symbolic(),
             faer::Side::Lower,
             SymmetricOrdering::Amd,
-            Default::default(),
+            symbolic_params(system.nrows()),
         )
         .map_err(|e| factorization_error(mesh, format!("symbolic analysis: {e:?}")))?;
         let factor = factorize_numeric(mesh, &symbolic, system.as_ref())?;
+        let kernel = match symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                KernelIndex::new(s.col_ptr(), s.row_idx(), &factor)
+            }
+            SymbolicCholeskyRaw::Supernodal(_) => KernelIndex::default(),
+        };
         Ok(Self {
             inner: Arc::new(Inner {
                 mesh: mesh.name().to_string(),
@@ -222,12 +228,11 @@ impl PoissonSolver {
                 vertex_count: n,
                 faces: mesh.face_list().clone(),
                 weighted_grads,
-                corner_ptr,
-                corners,
                 laplacian,
                 system,
                 symbolic,
                 factor,
+                kernel,
             }),
         })
     }
@@ -325,30 +330,22 @@ impl PoissonSolver {
     /// - `jacobians  #B by #F by 3 by 3` (pose-major, then face, then row-major 3×3), so its length
     ///   is `B · #F · 9`; B is inferred and may be 0
     /// - `vertices  #B by #V by 3`, overwritten with the solutions centred on their mean
+    ///
+    /// Poses are split over the rayon threads in contiguous groups; each group is assembled,
+    /// solved (sequentially, all its right-hand sides at once) and written independently.
     pub fn solve_flat<T: Element>(&self, jacobians: &[T], vertices: &mut [T]) -> Result<()> {
-        let batch = self.batch_of(jacobians.len(), 9 * self.face_count(), "jacobians")?;
-        check_len(vertices.len(), batch, self.vertex_count(), "vertices")?;
-        let t0 = std::time::Instant::now();
-        check_finite(jacobians, self.face_count(), &[3, 3], "jacobians")?;
-        let t1 = std::time::Instant::now();
-        let rows = self.vertex_count() - self.first_unknown();
-        let mut rhs = vec![0.0; rows * 3 * batch];
-        self.assemble_rhs(jacobians, &mut rhs, batch);
-        let t2 = std::time::Instant::now();
-        if let NullSpace::SoftPin { .. } = self.inner.null_space {
-            // Lᵀ rhs (+ λ e₀ c with c = 0); L is symmetric.
-            let mut lr = vec![0.0; rhs.len()];
-            self.laplacian_times(&rhs, &mut lr);
-            rhs = lr;
+        let (nv, nf) = (self.vertex_count(), self.face_count());
+        let batch = self.batch_of(jacobians.len(), 9 * nf, "jacobians")?;
+        check_len(vertices.len(), batch, nv, "vertices")?;
+        if batch == 0 {
+            return Ok(());
         }
-        self.solve_columns(&mut rhs);
-        let t3 = std::time::Instant::now();
-        self.write_centred(&rhs, vertices, batch)?;
-        let t4 = std::time::Instant::now();
-        if std::env::var_os("NPR_PROFILE").is_some() {
-            eprintln!("PROFILE finite {:?} rhs {:?} solve {:?} write {:?}", t1 - t0, t2 - t1, t3 - t2, t4 - t3);
-        }
-        Ok(())
+        let (per_task, parts) = self.split(batch);
+        vertices
+            .par_chunks_mut(per_task * 3 * nv)
+            .zip(jacobians.par_chunks(per_task * 9 * nf))
+            .enumerate()
+            .try_for_each(|(task, (out, jac))| self.solve_task(jac, out, task * per_task, parts))
     }
 
     /// Like [`Self::solve_flat`], returning a new `#B by #V by 3` buffer.
@@ -369,8 +366,7 @@ impl PoissonSolver {
         vertex_grads: &[T],
         jacobian_grads: &mut [T],
     ) -> Result<()> {
-        let nv = self.vertex_count();
-        let nf = self.face_count();
+        let (nv, nf) = (self.vertex_count(), self.face_count());
         let batch = self.batch_of(vertex_grads.len(), 3 * nv, "vertex gradients")?;
         if jacobian_grads.len() != batch * 9 * nf {
             return Err(PoissonError::ShapeMismatch {
@@ -379,54 +375,15 @@ impl PoissonSolver {
                 actual: format!("{} values", jacobian_grads.len()),
             });
         }
-        check_finite(vertex_grads, nv, &[3], "vertex gradients")?;
-        let first = self.first_unknown();
-        let rows = nv - first;
-        // C dV: centre each column (the centring is symmetric), then drop the pinned row.
-        let mut w = vec![0.0; rows * 3 * batch];
-        w.par_chunks_mut(rows).enumerate().for_each(|(col, dst)| {
-            let (b, r) = (col / 3, col % 3);
-            let src = &vertex_grads[b * 3 * nv..(b + 1) * 3 * nv];
-            let mean = (0..nv).map(|v| src[3 * v + r].to_f64()).sum::<f64>() / nv as f64;
-            for (i, d) in dst.iter_mut().enumerate() {
-                *d = src[3 * (i + first) + r].to_f64() - mean;
-            }
-        });
-        self.solve_columns(&mut w);
-        if let NullSpace::SoftPin { .. } = self.inner.null_space {
-            let mut lw = vec![0.0; w.len()];
-            self.laplacian_times(&w, &mut lw);
-            w = lw;
+        check_finite(vertex_grads, nv, &[3], "vertex gradients", 0)?;
+        if batch == 0 {
+            return Ok(());
         }
-        // ∂loss/∂J = M G w: dJ[f][r][c] = Σ_i dblA_f ∇φ_{f,i}[c] · w[v_i][r].
-        let faces = &self.inner.faces;
-        let wg = &self.inner.weighted_grads;
+        let (per_task, _) = self.split(batch);
         jacobian_grads
-            .par_chunks_mut(9 * nf)
-            .enumerate()
-            .for_each(|(b, dst)| {
-                let cols = &w[3 * b * rows..3 * (b + 1) * rows];
-                dst.par_chunks_mut(9)
-                    .with_min_len(1024)
-                    .enumerate()
-                    .for_each(|(f, out)| {
-                        let mut j = [[0.0f64; 3]; 3];
-                        for (i, &v) in faces[f].iter().enumerate() {
-                            let Some(row) = (v as usize).checked_sub(first) else {
-                                continue; // the pinned vertex has w = 0
-                            };
-                            for (r, jr) in j.iter_mut().enumerate() {
-                                let x = cols[r * rows + row];
-                                for (c, e) in jr.iter_mut().enumerate() {
-                                    *e += wg[f][i][c] * x;
-                                }
-                            }
-                        }
-                        for (o, &x) in out.iter_mut().zip(j.iter().flatten()) {
-                            *o = T::from_f64(x);
-                        }
-                    });
-            });
+            .par_chunks_mut(per_task * 9 * nf)
+            .zip(vertex_grads.par_chunks(per_task * 3 * nv))
+            .for_each(|(out, grads)| self.adjoint_task(grads, out));
         Ok(())
     }
 
@@ -442,120 +399,275 @@ impl PoissonSolver {
         Ok(out)
     }
 
-    /// Solves `system · X = B` in place for `B` stored column-major (`rows` values per column),
-    /// splitting the columns over the rayon threads; each solve is sequential (faer's parallel
-    /// triangular solve is slower at these sizes).
-    pub(crate) fn solve_columns(&self, b: &mut [f64]) {
+    /// Solves `S · X = B` in place with the factorized system matrix `S`
+    /// ([`Self::system_matrix`]), for `B  rows by k` stored row-major (the `k` values of a row
+    /// adjacent, as vertex coordinates are; `rows = system_matrix().nrows()`, `k` inferred), on
+    /// the calling thread.
+    ///
+    /// The low-level step of every solve, exposed for benchmarks and custom right-hand sides.
+    pub fn solve_system_in_place(&self, b: &mut [f64]) -> Result<()> {
         let rows = self.inner.system.nrows();
-        if b.is_empty() {
-            return;
+        if !b.len().is_multiple_of(rows) {
+            return Err(PoissonError::ShapeMismatch {
+                what: "system right-hand side",
+                expected: format!("[{rows}, k] row-major (a multiple of {rows} values)"),
+                actual: format!("{} values", b.len()),
+            });
         }
-        let ncols = b.len() / rows;
+        self.solve_rows(b, b.len() / rows);
+        Ok(())
+    }
+
+    /// `(poses per task, face chunks per pose)` for a batch: contiguous groups of poses, one per
+    /// thread; with fewer poses than threads, each pose's right-hand side is assembled by several
+    /// face chunks in parallel.
+    fn split(&self, batch: usize) -> (usize, usize) {
         let threads = rayon::current_num_threads().max(1);
-        let per_task = std::env::var("NPR_COLS").ok().and_then(|s| s.parse().ok()).unwrap_or(ncols.div_ceil(threads.min(ncols)));
-        let llt = LltRef::new(&self.inner.symbolic, &self.inner.factor);
-        b.par_chunks_mut(per_task * rows).for_each(|chunk| {
-            let k = chunk.len() / rows;
-            let mut buf = MemBuffer::new(
-                self.inner
-                    .symbolic
-                    .solve_in_place_scratch::<f64>(k, Par::Seq),
-            );
-            let mat = MatMut::from_column_major_slice_mut(chunk, rows, k);
-            llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut buf));
-        });
+        let per_task = batch.div_ceil(threads.min(batch));
+        let parts = if batch < threads {
+            threads.div_ceil(batch)
+        } else {
+            1
+        };
+        (per_task, parts.min(self.face_count()))
     }
 
-    /// `rhs = Gᵀ M J` for every pose, column-major: column `3b + r` holds coordinate `r` of pose
-    /// `b` at the system's rows (vertices from [`Self::first_unknown`] on).
-    fn assemble_rhs<T: Element>(&self, jacobians: &[T], rhs: &mut [f64], batch: usize) {
-        let first = self.first_unknown();
-        let rows = self.vertex_count() - first;
+    /// One group of poses: right-hand sides, solve, centred vertices.
+    fn solve_task<T: Element>(
+        &self,
+        jac: &[T],
+        out: &mut [T],
+        first_pose: usize,
+        parts: usize,
+    ) -> Result<()> {
         let nf = self.face_count();
-        let inner = &*self.inner;
-        rhs.par_chunks_mut(3 * rows)
-            .zip(jacobians.par_chunks(9 * nf))
-            .take(batch)
-            .for_each(|(cols, jac)| {
-                let (x, rest) = cols.split_at_mut(rows);
-                let (y, z) = rest.split_at_mut(rows);
-                x.par_chunks_mut(2048)
-                    .zip(y.par_chunks_mut(2048))
-                    .zip(z.par_chunks_mut(2048))
-                    .enumerate()
-                    .for_each(|(chunk, ((x, y), z))| {
-                        for k in 0..x.len() {
-                            let v = first + chunk * 2048 + k;
-                            let mut acc = [0.0f64; 3];
-                            for &corner in
-                                &inner.corners[inner.corner_ptr[v]..inner.corner_ptr[v + 1]]
-                            {
-                                let (f, i) = (corner as usize / 3, corner as usize % 3);
-                                let g = &inner.weighted_grads[f][i];
-                                let jf = &jac[9 * f..9 * f + 9];
-                                for (r, a) in acc.iter_mut().enumerate() {
-                                    *a += jf[3 * r].to_f64() * g[0]
-                                        + jf[3 * r + 1].to_f64() * g[1]
-                                        + jf[3 * r + 2].to_f64() * g[2];
-                                }
-                            }
-                            x[k] = acc[0];
-                            y[k] = acc[1];
-                            z[k] = acc[2];
-                        }
-                    });
-            });
+        let poses = jac.len() / (9 * nf);
+        let w = 3 * poses;
+        let mut x = self.assemble_rows(jac, poses, parts);
+        // A non-finite Jacobian entry always reaches the right-hand side (NaN propagates, ∞ meets
+        // a non-zero gradient or turns into NaN, and each face has two unpinned corners), so
+        // the short right-hand side is scanned instead of the Jacobians, which are then scanned
+        // only to name the offending entry.
+        if !all_finite(&x) {
+            check_finite(jac, nf, &[3, 3], "jacobians", first_pose)?;
+        }
+        if let NullSpace::SoftPin { .. } = self.inner.null_space {
+            // Lᵀ rhs (+ λ e₀ c with c = 0); L is symmetric.
+            x = self.laplacian_rows(&x, w);
+        }
+        self.solve_rows(&mut x, w);
+        self.write_rows(&x, w, out, first_pose)
     }
 
-    /// `out = L · x` per column (full-length columns; soft pin only).
-    fn laplacian_times(&self, x: &[f64], out: &mut [f64]) {
-        let l = self.inner.laplacian.as_ref();
-        let n = l.nrows();
-        out.par_chunks_mut(n)
-            .zip(x.par_chunks(n))
-            .for_each(|(o, xc)| {
-                o.par_chunks_mut(2048).enumerate().for_each(|(chunk, oc)| {
-                    for (k, ov) in oc.iter_mut().enumerate() {
-                        // L is symmetric: row i equals column i.
-                        let i = chunk * 2048 + k;
-                        *ov = l
-                            .row_idx_of_col(i)
-                            .zip(l.val_of_col(i))
-                            .map(|(j, &w)| w * xc[j])
-                            .sum();
-                    }
-                });
-            });
-    }
-
-    /// Writes the solution columns as `#B by #V by 3`, re-inserting the pinned vertex and
-    /// subtracting the mean.
-    fn write_centred<T: Element>(&self, x: &[f64], vertices: &mut [T], batch: usize) -> Result<()> {
+    /// One group of poses of the adjoint: centre, solve, map through `M G`.
+    fn adjoint_task<T: Element>(&self, grads: &[T], out: &mut [T]) {
         let nv = self.vertex_count();
         let first = self.first_unknown();
         let rows = nv - first;
-        vertices
-            .par_chunks_mut(3 * nv)
-            .take(batch)
-            .enumerate()
-            .try_for_each(|(b, dst)| {
-                let cols = &x[3 * b * rows..3 * (b + 1) * rows];
-                let mean: [f64; 3] = std::array::from_fn(|r| {
-                    cols[r * rows..(r + 1) * rows].iter().sum::<f64>() / nv as f64
-                });
-                dst.par_chunks_mut(3).enumerate().for_each(|(v, p)| {
-                    for r in 0..3 {
-                        let value = match v.checked_sub(first) {
-                            Some(row) => cols[r * rows + row],
-                            None => 0.0,
+        let poses = grads.len() / (3 * nv);
+        let w = 3 * poses;
+        // C dV: centre each coordinate (the centring is symmetric), then drop the pinned row.
+        let mut x = vec![0.0; rows * w];
+        for b in 0..poses {
+            let src = &grads[b * 3 * nv..(b + 1) * 3 * nv];
+            let mut mean = [0.0f64; 3];
+            for p in src.chunks_exact(3) {
+                for r in 0..3 {
+                    mean[r] += p[r].to_f64();
+                }
+            }
+            let mean = mean.map(|m| m / nv as f64);
+            for (row, p) in x.chunks_exact_mut(w).zip(src.chunks_exact(3).skip(first)) {
+                for r in 0..3 {
+                    row[3 * b + r] = p[r].to_f64() - mean[r];
+                }
+            }
+        }
+        self.solve_rows(&mut x, w);
+        if let NullSpace::SoftPin { .. } = self.inner.null_space {
+            x = self.laplacian_rows(&x, w);
+        }
+        // ∂loss/∂J = M G x: dJ[f][r][c] = Σ_i dblA_f ∇φ_{f,i}[c] · x[v_i][r].
+        let nf = self.face_count();
+        let faces = &self.inner.faces;
+        let wg = &self.inner.weighted_grads;
+        out.par_chunks_mut(9 * nf).enumerate().for_each(|(b, dst)| {
+            dst.par_chunks_mut(9)
+                .with_min_len(2048)
+                .enumerate()
+                .for_each(|(f, o)| {
+                    let mut j = [[0.0f64; 3]; 3];
+                    for (i, &v) in faces[f].iter().enumerate() {
+                        let Some(row) = (v as usize).checked_sub(first) else {
+                            continue; // the pinned vertex has x = 0
                         };
-                        p[r] = T::from_f64(value - mean[r]);
+                        let xv = &x[row * w + 3 * b..row * w + 3 * b + 3];
+                        for (jr, &xr) in j.iter_mut().zip(xv) {
+                            for (e, &g) in jr.iter_mut().zip(&wg[f][i]) {
+                                *e += g * xr;
+                            }
+                        }
+                    }
+                    for (o, &v) in o.iter_mut().zip(j.iter().flatten()) {
+                        *o = T::from_f64(v);
                     }
                 });
+        });
+    }
+
+    /// Solves `system · X = B` in place for `X  rows by w` row-major, on the calling thread.
+    ///
+    /// Simplicial factors use the row-major kernel of [`crate::triangular`] in blocks of at most
+    /// 12 columns (4 poses); supernodal factors use faer's solve (its parallel mode is slower at
+    /// these sizes, so parallelism comes from splitting poses instead).
+    fn solve_rows(&self, x: &mut [f64], w: usize) {
+        if x.is_empty() || w == 0 {
+            return;
+        }
+        let inner = &*self.inner;
+        let rows = x.len() / w;
+        match inner.symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                let factor = SimplicialFactor {
+                    col_ptr: s.col_ptr(),
+                    values: &inner.factor,
+                    index: &inner.kernel,
+                };
+                let perm = inner.symbolic.perm().map(|p| p.arrays());
+                let mut c0 = 0;
+                while c0 < w {
+                    let wb = (w - c0).min(12);
+                    let block = Block { x, w, c0, wb, perm };
+                    // Padded to a multiple of 4 columns: whole 256-bit vectors per factor entry.
+                    match wb {
+                        1..=4 => block.solve::<4>(&factor),
+                        5..=8 => block.solve::<8>(&factor),
+                        _ => block.solve::<12>(&factor),
+                    }
+                    c0 += wb;
+                }
+            }
+            SymbolicCholeskyRaw::Supernodal(_) => {
+                let llt = LltRef::new(&inner.symbolic, &inner.factor);
+                let mut buf =
+                    MemBuffer::new(inner.symbolic.solve_in_place_scratch::<f64>(w, Par::Seq));
+                let mat = MatMut::from_row_major_slice_mut(x, rows, w);
+                llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut buf));
+            }
+        }
+    }
+
+    /// `rhs = Gᵀ M J` of `poses` poses as `rows by 3·poses` row-major (column `3b + r` is
+    /// coordinate `r` of pose `b`), at the system's rows (vertices from
+    /// [`Self::first_unknown`] on).
+    ///
+    /// A scatter over the faces: the Jacobians and weighted gradients are read once, in order,
+    /// and each face adds `dblA_f · J_f · ∇φ_{f,i}` to its three corners in a vertex-major
+    /// accumulator (small enough to stay in cache). With `parts > 1` each pose's faces are split
+    /// into chunks with their own accumulators, summed afterwards.
+    fn assemble_rows<T: Element>(&self, jacobians: &[T], poses: usize, parts: usize) -> Vec<f64> {
+        let nv = self.vertex_count();
+        let first = self.first_unknown();
+        let nf = self.face_count();
+        let inner = &*self.inner;
+        let mut partials: Vec<Vec<f64>> = (0..poses * parts)
+            .into_par_iter()
+            .map(|task| {
+                let (b, part) = (task / parts, task % parts);
+                let faces = part * nf / parts..(part + 1) * nf / parts;
+                let jac = &jacobians[9 * nf * b..9 * nf * (b + 1)];
+                let mut acc = vec![0.0f64; 3 * nv];
+                for f in faces {
+                    let jf: [f64; 9] = std::array::from_fn(|k| jac[9 * f + k].to_f64());
+                    for (&v, g) in inner.faces[f].iter().zip(&inner.weighted_grads[f]) {
+                        let a = &mut acc[3 * v as usize..3 * v as usize + 3];
+                        for (r, ar) in a.iter_mut().enumerate() {
+                            *ar += jf[3 * r] * g[0] + jf[3 * r + 1] * g[1] + jf[3 * r + 2] * g[2];
+                        }
+                    }
+                }
+                acc
+            })
+            .collect();
+        if poses == 1 && parts == 1 {
+            let mut acc = partials.pop().expect("one accumulator");
+            acc.drain(..3 * first);
+            return acc;
+        }
+        let w = 3 * poses;
+        let mut x = vec![0.0; (nv - first) * w];
+        x.par_chunks_mut(w * 1024)
+            .enumerate()
+            .for_each(|(chunk, xs)| {
+                for (k, row) in xs.chunks_exact_mut(w).enumerate() {
+                    let v = first + chunk * 1024 + k;
+                    for b in 0..poses {
+                        for r in 0..3 {
+                            row[3 * b + r] = partials[b * parts..(b + 1) * parts]
+                                .iter()
+                                .map(|p| p[3 * v + r])
+                                .sum();
+                        }
+                    }
+                }
+            });
+        x
+    }
+
+    /// `L · X` for `X  #V by w` row-major (soft pin only, where the system rows are all vertices).
+    fn laplacian_rows(&self, x: &[f64], w: usize) -> Vec<f64> {
+        let l = self.inner.laplacian.as_ref();
+        let mut out = vec![0.0; x.len()];
+        out.par_chunks_mut(w * 1024)
+            .enumerate()
+            .for_each(|(chunk, os)| {
+                for (k, row) in os.chunks_exact_mut(w).enumerate() {
+                    // L is symmetric: row i equals column i.
+                    let i = chunk * 1024 + k;
+                    for (j, &lij) in l.row_idx_of_col(i).zip(l.val_of_col(i)) {
+                        for (o, &xj) in row.iter_mut().zip(&x[j * w..(j + 1) * w]) {
+                            *o += lij * xj;
+                        }
+                    }
+                }
+            });
+        out
+    }
+
+    /// Writes `X  rows by 3·poses` as `#poses by #V by 3`, re-inserting the pinned vertex and
+    /// subtracting each pose's mean.
+    fn write_rows<T: Element>(
+        &self,
+        x: &[f64],
+        w: usize,
+        out: &mut [T],
+        first_pose: usize,
+    ) -> Result<()> {
+        let nv = self.vertex_count();
+        let first = self.first_unknown();
+        let mut mean = vec![0.0f64; w];
+        for row in x.chunks_exact(w) {
+            for (m, &v) in mean.iter_mut().zip(row) {
+                *m += v;
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= nv as f64);
+        out.par_chunks_mut(3 * nv)
+            .enumerate()
+            .try_for_each(|(b, dst)| {
+                for (v, p) in dst.chunks_exact_mut(3).enumerate() {
+                    for r in 0..3 {
+                        let value = match v.checked_sub(first) {
+                            Some(row) => x[row * w + 3 * b + r],
+                            None => 0.0,
+                        };
+                        p[r] = T::from_f64(value - mean[3 * b + r]);
+                    }
+                }
                 match dst.iter().position(|x| !x.to_f64().is_finite()) {
                     Some(i) => Err(PoissonError::NonFiniteSolution {
                         mesh: self.inner.mesh.clone(),
-                        pose: b,
+                        pose: first_pose + b,
                         vertex: i / 3,
                     }),
                     None => Ok(()),
@@ -592,9 +704,21 @@ fn check_len(len: usize, batch: usize, nv: usize, what: &'static str) -> Result<
     Ok(())
 }
 
+/// Whether every value is finite, as one vectorizable pass.
+fn all_finite(data: &[f64]) -> bool {
+    data.par_chunks(1 << 14)
+        .all(|c| c.iter().fold(0.0, |acc, &x| acc + (x - x)) == 0.0)
+}
+
 /// The first non-finite entry of a `#B by #E by dims…` buffer (`dims` the shape of one element:
 /// `[3, 3]` for a Jacobian, `[3]` for a vertex), as an error with its full index.
-fn check_finite<T: Element>(data: &[T], elements: usize, dims: &[usize], what: &'static str) -> Result<()> {
+fn check_finite<T: Element>(
+    data: &[T],
+    elements: usize,
+    dims: &[usize],
+    what: &'static str,
+    first_pose: usize,
+) -> Result<()> {
     // Chunks keep the common (all finite) case a vectorized scan.
     const CHUNK: usize = 1 << 14;
     let Some(chunk) = data
@@ -609,7 +733,10 @@ fn check_finite<T: Element>(data: &[T], elements: usize, dims: &[usize], what: &
             .position(|x| !x.to_f64().is_finite())
             .expect("the chunk holds a non-finite entry");
     let per_element: usize = dims.iter().product();
-    let mut index = vec![i / (elements * per_element), (i / per_element) % elements];
+    let mut index = vec![
+        first_pose + i / (elements * per_element),
+        (i / per_element) % elements,
+    ];
     let mut rest = i % per_element;
     let mut stride = per_element;
     for &d in dims {
@@ -690,6 +817,74 @@ fn check_nonsingular(mesh: &TriMesh) -> Result<()> {
     })
 }
 
+thread_local! {
+    /// Scratch of the simplicial block solve, kept per thread (at most `12 · #V` values).
+    static SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A block of at most `W` columns of a row-major `X  rows by w`, solved through a permuted,
+/// padded copy.
+struct Block<'a> {
+    x: &'a mut [f64],
+    w: usize,
+    c0: usize,
+    wb: usize,
+    perm: Option<(&'a [usize], &'a [usize])>,
+}
+
+impl Block<'_> {
+    fn solve<const W: usize>(self, factor: &SimplicialFactor<'_>) {
+        let Block { x, w, c0, wb, perm } = self;
+        let rows = x.len() / w;
+        // faer's permutation: permuted row p is original row fwd[p]; original row i is permuted
+        // row inv[i].
+        // A per-thread buffer: a fresh allocation of this size is mapped, and its page faults
+        // measured about 15% of a 3-column solve on the cat.
+        SCRATCH.with_borrow_mut(|scratch| {
+            scratch.clear();
+            scratch.resize(rows * W, 0.0);
+            let (y, _) = scratch.as_chunks_mut::<W>();
+            // Element loops rather than `copy_from_slice`: a memcpy call per row of 3 values
+            // cost more than the copy.
+            for (p, yp) in y.iter_mut().enumerate() {
+                let i = perm.map_or(p, |(fwd, _)| fwd[p]);
+                let src = &x[i * w + c0..i * w + c0 + wb];
+                for c in 0..wb {
+                    yp[c] = src[c];
+                }
+            }
+            factor.solve::<W>(y);
+            for (i, xi) in x.chunks_exact_mut(w).enumerate() {
+                let p = perm.map_or(i, |(_, inv)| inv[i]);
+                let dst = &mut xi[c0..c0 + wb];
+                for c in 0..wb {
+                    dst[c] = y[p][c];
+                }
+            }
+        });
+    }
+}
+
+/// Vertex count from which the supernodal factorization is forced.
+///
+/// faer's automatic choice keeps the 42k-vertex elephant simplicial; forcing supernodal there
+/// measured about 1.7× faster factorization and 1.5× faster 24-column solves, with one 3-column
+/// solve about the same, while at 7k (cat) simplicial solves one pose about 2× faster.
+pub const SUPERNODAL_FROM_VERTICES: usize = 20_000;
+
+/// The symbolic-analysis settings [`PoissonSolver::new`] uses for a system of `n` rows: AMD
+/// ordering, supernodal from [`SUPERNODAL_FROM_VERTICES`] on, faer's automatic choice below.
+pub fn symbolic_params(n: usize) -> CholeskySymbolicParams<'static> {
+    CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: if n >= SUPERNODAL_FROM_VERTICES {
+            SupernodalThreshold::FORCE_SUPERNODAL
+        } else {
+            SupernodalThreshold::AUTO
+        },
+        ..Default::default()
+    }
+}
+
 fn factorization_error(mesh: &TriMesh, detail: String) -> PoissonError {
     PoissonError::Factorization {
         mesh: mesh.name().to_string(),
@@ -728,27 +923,6 @@ fn factorize_numeric(
             zero_area_faces: 0,
         }),
     }
-}
-
-/// Vertex → corner incidence as CSR: corner `3f + i` for corner `i` of face `f`.
-fn corner_incidence(faces: &[[u32; 3]], n: usize) -> (Vec<usize>, Vec<u32>) {
-    let mut ptr = vec![0usize; n + 1];
-    faces
-        .iter()
-        .flatten()
-        .for_each(|&v| ptr[v as usize + 1] += 1);
-    for v in 0..n {
-        ptr[v + 1] += ptr[v];
-    }
-    let mut next = ptr.clone();
-    let mut corners = vec![0u32; 3 * faces.len()];
-    for (f, tri) in faces.iter().enumerate() {
-        for (i, &v) in tri.iter().enumerate() {
-            corners[next[v as usize]] = (3 * f + i) as u32;
-            next[v as usize] += 1;
-        }
-    }
-    (ptr, corners)
 }
 
 /// `A[1.., 1..]` of a square CSC matrix with sorted row indices.

@@ -171,3 +171,87 @@ fn adjoint_is_the_transpose_of_the_solve() {
         assert!(rel < tol);
     }
 }
+
+#[test]
+fn supernodal_factor_solves_back_and_batches_agree() {
+    // 21000 vertices: above SUPERNODAL_FROM_VERTICES, so faer's supernodal factor is used.
+    let template = torus(150, 140);
+    let solver = PoissonSolver::new(&template, NullSpace::PinVertexZero).unwrap();
+    assert!(solver.is_supernodal());
+    let poses: Vec<_> = [0.3, 0.9, 0.6]
+        .iter()
+        .map(|&a| deform(&template, a))
+        .collect();
+    let grads = FaceGradients::new(&template).unwrap();
+    let jacobians = FaceJacobians::of_poses(&grads, &poses).unwrap();
+    let solved = solver.solve(&jacobians).unwrap();
+    for (pose, v) in poses.iter().zip(&solved) {
+        let err = max_error_up_to_translation(pose.positions(), v) / size(pose);
+        assert!(err < 1e-11, "{err:e}");
+    }
+    let one = solver.solve(&jacobians[1..2]).unwrap();
+    let worst = one[0]
+        .iter()
+        .zip(&solved[1])
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-13, "{worst:e}");
+}
+
+#[test]
+fn wide_blocks_on_one_thread_match_per_pose_solves() {
+    // On one thread all poses form one group: 7 poses are 21 columns, solved as blocks of 12
+    // and 9 by the simplicial kernel.
+    let template = deform(&torus(18, 11), 0.2);
+    let solver = PoissonSolver::new(&template, NullSpace::PinVertexZero).unwrap();
+    assert!(!solver.is_supernodal());
+    let nf = template.face_count();
+    let nv = template.vertex_count();
+    let jac = Rng::new(5).vec(7 * 9 * nf);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let all = pool.install(|| solver.solve_flat_to_vec(&jac).unwrap());
+    let grads_all = pool.install(|| solver.adjoint_flat_to_vec(&all).unwrap());
+    for b in 0..7 {
+        let one = solver
+            .solve_flat_to_vec(&jac[b * 9 * nf..(b + 1) * 9 * nf])
+            .unwrap();
+        for (x, y) in one.iter().zip(&all[b * 3 * nv..(b + 1) * 3 * nv]) {
+            assert!((x - y).abs() < 1e-12, "pose {b}: {x} vs {y}");
+        }
+        let g = solver.adjoint_flat_to_vec(&one).unwrap();
+        for (x, y) in g.iter().zip(&grads_all[b * 9 * nf..(b + 1) * 9 * nf]) {
+            assert!(
+                (x - y).abs() < 1e-10 * (1.0 + x.abs()),
+                "pose {b}: {x} vs {y}"
+            );
+        }
+    }
+}
+
+#[test]
+fn system_solve_has_a_small_residual() {
+    let template = deform(&torus(30, 20), 0.5);
+    let solver = PoissonSolver::new(&template, NullSpace::PinVertexZero).unwrap();
+    let a = solver.system_matrix();
+    let n = a.nrows();
+    let k = 5;
+    let b = Rng::new(9).vec(n * k);
+    let mut x = b.clone();
+    solver.solve_system_in_place(&mut x).unwrap();
+    let mut worst = 0.0f64;
+    for c in 0..k {
+        for j in 0..n {
+            let ax: f64 = a
+                .row_idx_of_col(j)
+                .zip(a.val_of_col(j))
+                .map(|(i, &v)| v * x[i * k + c])
+                .sum();
+            worst = worst.max((ax - b[j * k + c]).abs());
+        }
+    }
+    assert!(worst < 1e-10, "{worst:e}");
+    assert!(solver.solve_system_in_place(&mut vec![0.0; n + 1]).is_err());
+}

@@ -1,4 +1,5 @@
-//! Base mesh, vertex groups, macro morph targets and identity blending.
+//! Base mesh, vertex groups, skinning weights and identity blending (base + Σ αᵢ · targetᵢ with
+//! the weights of [`MacroParams::target_weights`]).
 
 use std::collections::HashMap;
 use std::io::Read;
@@ -7,6 +8,7 @@ use std::path::{Path, PathBuf};
 use npr_geom::io::obj::read_obj;
 use npr_geom::{DVec3, TriMesh};
 
+use super::macros::MacroParams;
 use super::rig::Rig;
 use crate::skinning::SkinWeights;
 use crate::{DataError, Result};
@@ -44,83 +46,6 @@ pub fn read_target(path: &Path) -> Result<Target> {
         })?);
     }
     Ok(out)
-}
-
-/// The macro parameters of MakeHuman, each in `[0, 1]`; 0.5 everywhere is the base mesh.
-///
-/// Blending (MakeHuman macro modifiers, `macro.json`): each parameter is split piecewise
-/// linearly between named levels (gender female→male; age baby→child at 0.1875, child→young at
-/// 0.5, young→old at 1; muscle and weight min→average at 0.5→max), and the target
-/// `universal-<gender>-<age>-<muscle>-<weight>` gets the product of its levels' weights.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MacroParams {
-    /// 0 = female, 1 = male.
-    pub gender: f64,
-    /// 0 = baby, 0.1875 = child, 0.5 = young adult (25 years), 1 = old.
-    pub age: f64,
-    /// 0 = minimum, 0.5 = average, 1 = maximum muscularity.
-    pub muscle: f64,
-    /// 0 = minimum, 0.5 = average, 1 = maximum weight.
-    pub weight: f64,
-}
-
-impl Default for MacroParams {
-    fn default() -> Self {
-        Self {
-            gender: 0.5,
-            age: 0.5,
-            muscle: 0.5,
-            weight: 0.5,
-        }
-    }
-}
-
-/// `(level, weight)` of a piecewise-linear parameter with `knots` and `levels` (one per knot).
-fn levels(x: f64, knots: &[f64], names: &[&'static str]) -> Vec<(&'static str, f64)> {
-    let x = x.clamp(0.0, 1.0);
-    for k in 0..knots.len() - 1 {
-        if x <= knots[k + 1] || k + 2 == knots.len() {
-            let t = (x - knots[k]) / (knots[k + 1] - knots[k]);
-            return [(names[k], 1.0 - t), (names[k + 1], t)]
-                .into_iter()
-                .filter(|&(_, w)| w > 0.0)
-                .collect();
-        }
-    }
-    unreachable!("knots has at least two entries")
-}
-
-impl MacroParams {
-    /// The `(file stem, weight)` of every `universal-*` macro target with non-zero weight.
-    pub fn target_weights(&self) -> Vec<(String, f64)> {
-        let g = levels(self.gender, &[0.0, 1.0], &["female", "male"]);
-        let a = levels(
-            self.age,
-            &[0.0, 0.1875, 0.5, 1.0],
-            &["baby", "child", "young", "old"],
-        );
-        let m = levels(
-            self.muscle,
-            &[0.0, 0.5, 1.0],
-            &["minmuscle", "averagemuscle", "maxmuscle"],
-        );
-        let w = levels(
-            self.weight,
-            &[0.0, 0.5, 1.0],
-            &["minweight", "averageweight", "maxweight"],
-        );
-        let mut out = Vec::new();
-        for &(gn, gw) in &g {
-            for &(an, aw) in &a {
-                for &(mn, mw) in &m {
-                    for &(wn, ww) in &w {
-                        out.push((format!("universal-{gn}-{an}-{mn}-{wn}"), gw * aw * mw * ww));
-                    }
-                }
-            }
-        }
-        out
-    }
 }
 
 /// The anny/MakeHuman body model read from an unpacked wheel ([`super::fetch::fetch`]).
@@ -171,6 +96,11 @@ impl AnnyModel {
         })
     }
 
+    /// The unpacked wheel's `anny/data` folder the model was loaded from.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
     /// The body at rest with base parameters: `V  13380 by 3`, `F  26756 by 3`.
     pub fn body(&self) -> &TriMesh {
         &self.body
@@ -197,7 +127,10 @@ impl AnnyModel {
     }
 
     /// All 19158 base positions of an identity: base + Σ αᵢ · targetᵢ.
+    ///
+    /// Fails with [`DataError::InvalidArgument`] for a parameter outside `[0, 1]`.
     pub fn identity_positions(&self, params: &MacroParams) -> Result<Vec<DVec3>> {
+        params.validate()?;
         let mut positions = self.base.positions().to_vec();
         for (stem, w) in params.target_weights() {
             let path = self

@@ -1,18 +1,16 @@
-//! The default MPFB2 rig, its skinning weights, and a seeded pose sampler.
+//! The default MPFB2 rig (bones placed from the shaped mesh), its skinning weights and the
+//! per-identity joint frames the pose sampler rotates in.
 
 use std::collections::HashMap;
 use std::path::Path;
 
-use glam::{DAffine3, DMat3, EulerRot};
-use npr_geom::{DVec3, TriMesh};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use glam::DMat3;
+use npr_geom::DVec3;
 use serde::Deserialize;
 
-use super::model::{AnnyModel, BODY_VERTICES, MacroParams};
-use crate::skinning::{SkinWeights, linear_blend_skinning};
-use crate::{DataError, PoseSet, Result};
+use super::model::AnnyModel;
+use crate::skinning::SkinWeights;
+use crate::{DataError, Result};
 
 /// Where a bone head sits, as `rig.default.json` places it from the (shaped) mesh.
 #[derive(Clone, Debug, PartialEq)]
@@ -34,6 +32,8 @@ pub struct Bone {
     pub parent: Option<usize>,
     /// How its head (the joint it rotates about) is placed.
     pub head: Placement,
+    /// How its tail (the other end; head → tail is the bone axis) is placed.
+    pub tail: Placement,
 }
 
 /// A rig: bones in parent-before-child order.
@@ -46,6 +46,7 @@ pub struct Rig {
 struct RawBone {
     parent: String,
     head: RawPlacement,
+    tail: RawPlacement,
 }
 
 #[derive(Deserialize)]
@@ -88,29 +89,14 @@ impl Rig {
                         }
                     },
                 };
-                let h = &b.head;
-                let head = match (
-                    h.strategy.as_str(),
-                    &h.cube_name,
-                    h.vertex_index,
-                    &h.vertex_indices,
-                ) {
-                    ("CUBE", Some(c), _, _) => Placement::Cube(c.clone()),
-                    ("VERTEX", _, Some(v), _) => Placement::Vertex(v),
-                    ("MEAN", _, _, Some(v)) if !v.is_empty() => Placement::Mean(v.clone()),
-                    (s, ..) => {
-                        return Err(DataError::parse(
-                            path,
-                            0,
-                            format!("bone {name}: head strategy {s} without its vertex data"),
-                        ));
-                    }
-                };
+                let head = placement(path, name, &b.head)?;
+                let tail = placement(path, name, &b.tail)?;
                 index.insert(name.as_str(), bones.len());
                 bones.push(Bone {
                     name: (*name).clone(),
                     parent,
                     head,
+                    tail,
                 });
             }
             if bones.len() == before {
@@ -160,155 +146,89 @@ impl Rig {
 
     /// Head position of every bone for the full base-mesh positions `all` (`19158 by 3`).
     pub fn heads(&self, all: &[DVec3], model: &AnnyModel) -> Result<Vec<DVec3>> {
-        let mean = |idx: &[u32]| -> Option<DVec3> {
-            let sum: DVec3 = idx
-                .iter()
-                .map(|&v| all.get(v as usize).copied())
-                .sum::<Option<DVec3>>()?;
-            Some(sum / idx.len() as f64)
-        };
         self.bones
             .iter()
-            .map(|b| {
-                let p = match &b.head {
-                    Placement::Cube(c) => model.group(c).and_then(mean),
-                    Placement::Vertex(v) => all.get(*v as usize).copied(),
-                    Placement::Mean(v) => mean(v),
-                };
-                p.ok_or_else(|| DataError::Inconsistent {
-                    set: "anny rig".into(),
-                    message: format!("bone {}: its head vertices are not in the mesh", b.name),
-                })
-            })
+            .map(|b| locate(&b.head, &b.name, all, model))
+            .collect()
+    }
+
+    /// Tail position of every bone for the full base-mesh positions `all` (`19158 by 3`).
+    pub fn tails(&self, all: &[DVec3], model: &AnnyModel) -> Result<Vec<DVec3>> {
+        self.bones
+            .iter()
+            .map(|b| locate(&b.tail, &b.name, all, model))
             .collect()
     }
 }
 
-/// Anatomical range of one joint, in degrees, as XYZ Euler angles about the body axes of the
-/// rest pose (x: the subject's left, y: up, z: forward), applied at the bone head.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct JointLimit {
-    /// Bone name.
-    pub bone: &'static str,
-    /// `[min, max]` about x (flexion/extension), y (twist), z (abduction), degrees.
-    pub range: [[f64; 2]; 3],
-}
-
-const fn limit(bone: &'static str, x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> JointLimit {
-    JointLimit {
-        bone,
-        range: [x, y, z],
+fn placement(path: &Path, name: &str, h: &RawPlacement) -> Result<Placement> {
+    match (
+        h.strategy.as_str(),
+        &h.cube_name,
+        h.vertex_index,
+        &h.vertex_indices,
+    ) {
+        ("CUBE", Some(c), _, _) => Ok(Placement::Cube(c.clone())),
+        ("VERTEX", _, Some(v), _) => Ok(Placement::Vertex(v)),
+        ("MEAN", _, _, Some(v)) if !v.is_empty() => Ok(Placement::Mean(v.clone())),
+        (s, ..) => Err(DataError::parse(
+            path,
+            0,
+            format!("bone {name}: placement strategy {s} without its vertex data"),
+        )),
     }
 }
 
-/// The joints the sampler moves, with their ranges (A-pose rest: arms down at about 45°).
-pub const MAIN_JOINT_LIMITS: [JointLimit; 19] = [
-    limit("spine05", [-15.0, 25.0], [-15.0, 15.0], [-10.0, 10.0]),
-    limit("spine03", [-10.0, 20.0], [-15.0, 15.0], [-10.0, 10.0]),
-    limit("spine01", [-10.0, 15.0], [-15.0, 15.0], [-10.0, 10.0]),
-    limit("neck02", [-25.0, 30.0], [-40.0, 40.0], [-20.0, 20.0]),
-    limit("head", [-20.0, 20.0], [-25.0, 25.0], [-15.0, 15.0]),
-    limit("upperarm01.L", [-70.0, 30.0], [-20.0, 20.0], [-20.0, 60.0]),
-    limit("upperarm01.R", [-70.0, 30.0], [-20.0, 20.0], [-60.0, 20.0]),
-    limit("lowerarm01.L", [-10.0, 10.0], [-100.0, 0.0], [-5.0, 5.0]),
-    limit("lowerarm01.R", [-10.0, 10.0], [0.0, 100.0], [-5.0, 5.0]),
-    limit("wrist.L", [-30.0, 30.0], [-20.0, 20.0], [-30.0, 30.0]),
-    limit("wrist.R", [-30.0, 30.0], [-20.0, 20.0], [-30.0, 30.0]),
-    limit("upperleg01.L", [-80.0, 20.0], [-15.0, 15.0], [-10.0, 35.0]),
-    limit("upperleg01.R", [-80.0, 20.0], [-15.0, 15.0], [-35.0, 10.0]),
-    limit("lowerleg01.L", [0.0, 110.0], [-5.0, 5.0], [-3.0, 3.0]),
-    limit("lowerleg01.R", [0.0, 110.0], [-5.0, 5.0], [-3.0, 3.0]),
-    limit("foot.L", [-25.0, 30.0], [-10.0, 10.0], [-10.0, 10.0]),
-    limit("foot.R", [-25.0, 30.0], [-10.0, 10.0], [-10.0, 10.0]),
-    limit("clavicle.L", [-5.0, 5.0], [-10.0, 10.0], [-5.0, 15.0]),
-    limit("clavicle.R", [-5.0, 5.0], [-10.0, 10.0], [-15.0, 5.0]),
-];
-
-/// Seeded sampler of joint rotations: each angle is normal around the middle of its range with
-/// a standard deviation of a quarter of the range, clamped to the range.
-#[derive(Debug)]
-pub struct PoseSampler {
-    rng: ChaCha8Rng,
-    joints: Vec<(usize, [[f64; 2]; 3])>,
-}
-
-impl PoseSampler {
-    /// A sampler over `limits` for `rig`, seeded; fails for a bone the rig lacks.
-    pub fn new(rig: &Rig, limits: &[JointLimit], seed: u64) -> Result<Self> {
-        let joints = limits
+fn locate(p: &Placement, bone: &str, all: &[DVec3], model: &AnnyModel) -> Result<DVec3> {
+    let mean = |idx: &[u32]| -> Option<DVec3> {
+        let sum: DVec3 = idx
             .iter()
-            .map(|l| {
-                rig.index_of(l.bone).map(|i| (i, l.range)).ok_or_else(|| {
-                    DataError::InvalidArgument {
-                        name: "limits",
-                        message: format!("bone {} is not in the rig", l.bone),
-                    }
-                })
-            })
-            .collect::<Result<_>>()?;
-        Ok(Self {
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            joints,
-        })
-    }
+            .map(|&v| all.get(v as usize).copied())
+            .sum::<Option<DVec3>>()?;
+        Some(sum / idx.len() as f64)
+    };
+    let found = match p {
+        Placement::Cube(c) => model.group(c).and_then(mean),
+        Placement::Vertex(v) => all.get(*v as usize).copied(),
+        Placement::Mean(v) => mean(v),
+    };
+    found.ok_or_else(|| DataError::Inconsistent {
+        set: "anny rig".into(),
+        message: format!("bone {bone}: its placement vertices are not in the mesh"),
+    })
+}
 
-    /// The next pose: one local rotation per rig bone (identity for bones not sampled).
-    pub fn sample(&mut self, bones: usize) -> Vec<DMat3> {
-        let mut out = vec![DMat3::IDENTITY; bones];
-        for &(b, range) in &self.joints {
-            let mut angles = [0.0; 3];
-            for (a, [lo, hi]) in angles.iter_mut().zip(range) {
-                let mid = 0.5 * (lo + hi);
-                let sd = 0.25 * (hi - lo);
-                let x = if sd > 0.0 {
-                    Normal::new(mid, sd)
-                        .expect("positive sd")
-                        .sample(&mut self.rng)
-                } else {
-                    mid
-                };
-                *a = x.clamp(lo, hi).to_radians();
-            }
-            out[b] = DMat3::from_euler(EulerRot::XYZ, angles[0], angles[1], angles[2]);
-        }
-        out
+/// The joints of one identity: bone heads and rest frames, from its shaped base mesh.
+///
+/// `frames[b]` has columns `x, y, z`: `y` along the bone (head → tail), `x` the subject's left
+/// (world +x) made orthogonal to `y` (world +z instead for bones within 37° of the x axis, such
+/// as the clavicles), `z = x × y`. For a bone hanging down `z` points backward, for one pointing
+/// up it points forward.
+#[derive(Clone, Debug)]
+pub struct Joints {
+    /// `#B` head positions.
+    pub heads: Vec<DVec3>,
+    /// `#B` orthonormal rest frames.
+    pub frames: Vec<DMat3>,
+}
+
+impl Joints {
+    /// The joints of the identity whose full base positions are `all` (`19158 by 3`).
+    pub fn new(model: &AnnyModel, all: &[DVec3]) -> Result<Self> {
+        let heads = model.rig().heads(all, model)?;
+        let tails = model.rig().tails(all, model)?;
+        let frames = heads
+            .iter()
+            .zip(&tails)
+            .map(|(&h, &t)| {
+                let y = (t - h).try_normalize().unwrap_or(DVec3::Y);
+                let reference = if y.x.abs() > 0.8 { DVec3::Z } else { DVec3::X };
+                let x = (reference - reference.dot(y) * y).normalize();
+                DMat3::from_cols(x, y, x.cross(y))
+            })
+            .collect();
+        Ok(Self { heads, frames })
     }
 }
 
-impl AnnyModel {
-    /// Bone transforms (rest → posed) of local rotations about the heads: forward kinematics
-    /// `G_b = G_parent · (T(h_b) R_b T(−h_b))`.
-    pub fn bone_transforms(&self, heads: &[DVec3], rotations: &[DMat3]) -> Vec<DAffine3> {
-        let bones = self.rig().bones();
-        let mut global = vec![DAffine3::IDENTITY; bones.len()];
-        for (b, bone) in bones.iter().enumerate() {
-            let local = DAffine3::from_translation(heads[b])
-                * DAffine3::from_mat3(rotations[b])
-                * DAffine3::from_translation(-heads[b]);
-            global[b] = match bone.parent {
-                Some(p) => global[p] * local,
-                None => local,
-            };
-        }
-        global
-    }
 
-    /// `count` poses of the identity `params`, drawn with `seed`, skinned on the body; the
-    /// template is the identity at rest.
-    pub fn pose_set(&self, params: &MacroParams, count: usize, seed: u64) -> Result<PoseSet> {
-        let all = self.identity_positions(params)?;
-        let rest = self.identity(params)?;
-        let heads = self.rig().heads(&all, self)?;
-        let mut sampler = PoseSampler::new(self.rig(), &MAIN_JOINT_LIMITS, seed)?;
-        let body = &all[..BODY_VERTICES];
-        let poses = (0..count)
-            .map(|i| {
-                let rot = sampler.sample(self.rig().bones().len());
-                let t = self.bone_transforms(&heads, &rot);
-                let p = linear_blend_skinning(body, self.weights(), &t)?;
-                Ok(rest.with_positions(format!("anny seed {seed} pose {i}"), p)?)
-            })
-            .collect::<Result<Vec<TriMesh>>>()?;
-        PoseSet::new("anny", rest, poses)
-    }
-}

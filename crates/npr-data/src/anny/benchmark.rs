@@ -1,0 +1,268 @@
+//! The seeded body benchmark: one source identity to train on, test identities to transfer to,
+//! with ground truth.
+//!
+//! Contents (every random choice from a fixed seed, see [`BenchmarkConfig::default`]):
+//!
+//! - `train.poseset`: the default identity ([`MacroParams::default`]) at rest (template) and
+//!   in `train_poses` poses drawn with `train_seed`
+//! - `test-source.poseset`: the default identity in `test_poses` poses drawn with `test_seed`
+//!   (a different stream): the poses to transfer
+//! - `test-NN.poseset`, `NN = 00..`: test identity `NN` at rest (template) and in the same
+//!   `test_poses` poses: the ground truth of transferring `test-source` pose `i` to identity
+//!   `NN` is its pose `i`. Identities `00..close` are drawn with [`CLOSE_SIGMA`], the next
+//!   `wide` with [`WIDE_SIGMA`], from `identity_seed` ([`IdentitySampler`]).
+//! - `benchmark.json`: the configuration, resolution, counts and every identity's parameters
+//!
+//! Every file is an npr-data pose cache ([`PoseSet::write_cache`]); all files share one face
+//! list: the full body (`13380` vertices, `26756` faces) or, `reduced`, the
+//! [`REDUCED_TOPOLOGY`] (`1229` vertices).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use glam::DMat3;
+use rayon::prelude::*;
+
+use super::identity_sampler::{CLOSE_SIGMA, IdentitySampler, WIDE_SIGMA};
+use super::macros::MacroParams;
+use super::model::{AnnyModel, BODY_VERTICES};
+use super::retopology::{REDUCED_TOPOLOGY, Retopology};
+use super::rig::Joints;
+use crate::{DataError, PoseSet, Result};
+
+/// File extension of the benchmark's pose caches.
+pub const EXTENSION: &str = "poseset";
+
+/// What to generate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchmarkConfig {
+    /// Training poses of the default identity (300).
+    pub train_poses: usize,
+    /// Test poses, shared by every test identity (300).
+    pub test_poses: usize,
+    /// Test identities close to the default (10).
+    pub close: usize,
+    /// Test identities with the wide spread (30).
+    pub wide: usize,
+    /// Seed of the training poses.
+    pub train_seed: u64,
+    /// Seed of the test poses.
+    pub test_seed: u64,
+    /// Seed of the test identities.
+    pub identity_seed: u64,
+    /// Use the 1229-vertex [`REDUCED_TOPOLOGY`] instead of the full body.
+    pub reduced: bool,
+}
+
+impl Default for BenchmarkConfig {
+    fn default() -> Self {
+        Self {
+            train_poses: 300,
+            test_poses: 300,
+            close: 10,
+            wide: 30,
+            train_seed: 0x7261_696e,
+            test_seed: 0x7465_7374,
+            identity_seed: 0x6964_656e,
+            reduced: false,
+        }
+    }
+}
+
+impl BenchmarkConfig {
+    /// The `close + wide` test identities.
+    pub fn identities(&self) -> Vec<MacroParams> {
+        IdentitySampler::new(self.identity_seed).test_identities(self.close, self.wide)
+    }
+
+    /// The training poses (local rotations, [`AnnyModel::plausible_poses`]).
+    pub fn train_rotations(&self, model: &AnnyModel) -> Result<Vec<Vec<DMat3>>> {
+        Ok(model.plausible_poses(self.train_seed, self.train_poses)?.0)
+    }
+
+    /// The test poses (local rotations, [`AnnyModel::plausible_poses`]).
+    pub fn test_rotations(&self, model: &AnnyModel) -> Result<Vec<Vec<DMat3>>> {
+        Ok(model.plausible_poses(self.test_seed, self.test_poses)?.0)
+    }
+}
+
+/// The mesh a benchmark is generated on.
+#[derive(Debug)]
+pub enum Resolution {
+    /// The full body, [`AnnyModel::body`].
+    Full,
+    /// A low-resolution topology.
+    Reduced(Box<Retopology>),
+}
+
+impl Resolution {
+    /// The resolution of `config` (loads and maps [`REDUCED_TOPOLOGY`] when reduced).
+    pub fn of(model: &AnnyModel, config: &BenchmarkConfig) -> Result<Self> {
+        Ok(if config.reduced {
+            Self::Reduced(Box::new(Retopology::load(model, REDUCED_TOPOLOGY)?))
+        } else {
+            Self::Full
+        })
+    }
+
+    /// Identity `params` at rest (template) and in each of `poses`, on this resolution.
+    pub fn posed_set(
+        &self,
+        model: &AnnyModel,
+        name: &str,
+        params: &MacroParams,
+        poses: &[Vec<DMat3>],
+    ) -> Result<PoseSet> {
+        let retopo = match self {
+            Self::Full => return model.posed_set(name, params, poses),
+            Self::Reduced(r) => r,
+        };
+        let all = model.identity_positions(params)?;
+        let joints = Joints::new(model, &all)?;
+        let rest_positions = retopo.map_positions(&all[..BODY_VERTICES])?;
+        let rest = retopo
+            .mesh()
+            .with_positions(format!("{name} rest"), rest_positions)?;
+        let meshes = poses
+            .iter()
+            .enumerate()
+            .map(|(i, rot)| {
+                let p = joints.pose(model.rig(), rest.positions(), retopo.weights(), rot)?;
+                Ok(rest.with_positions(format!("{name} pose {i}"), p)?)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        PoseSet::new(name, rest, meshes)
+    }
+}
+
+/// One file written.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WrittenFile {
+    /// Its path.
+    pub path: PathBuf,
+    /// Its size in bytes.
+    pub bytes: u64,
+}
+
+/// What [`make_benchmark`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchmarkReport {
+    /// Vertices of every mesh.
+    pub vertices: usize,
+    /// Faces of every mesh.
+    pub faces: usize,
+    /// The pose caches and `benchmark.json`.
+    pub files: Vec<WrittenFile>,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+}
+
+impl BenchmarkReport {
+    /// Total bytes written.
+    pub fn total_bytes(&self) -> u64 {
+        self.files.iter().map(|f| f.bytes).sum()
+    }
+}
+
+/// `test-NN.poseset` etc. inside `dir`.
+pub fn file_path(dir: &Path, stem: &str) -> PathBuf {
+    dir.join(format!("{stem}.{EXTENSION}"))
+}
+
+/// Stem of test identity `i`.
+pub fn test_stem(i: usize) -> String {
+    format!("test-{i:02}")
+}
+
+/// Generates the benchmark of `config` into `out` (created if needed); identities are
+/// generated in parallel. Overwrites existing files.
+pub fn make_benchmark(
+    model: &AnnyModel,
+    config: &BenchmarkConfig,
+    out: &Path,
+) -> Result<BenchmarkReport> {
+    let start = Instant::now();
+    std::fs::create_dir_all(out).map_err(DataError::io(out))?;
+    let resolution = Resolution::of(model, config)?;
+    let train = config.train_rotations(model)?;
+    let test = config.test_rotations(model)?;
+    let identities = config.identities();
+    let default = MacroParams::default();
+    let mut jobs: Vec<(String, MacroParams, &[Vec<DMat3>])> = vec![
+        ("train".into(), default, &train),
+        ("test-source".into(), default, &test),
+    ];
+    jobs.extend(
+        identities
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (test_stem(i), *p, test.as_slice())),
+    );
+    let written = jobs
+        .par_iter()
+        .map(|(stem, params, poses)| {
+            let set = resolution.posed_set(model, stem, params, poses)?;
+            let path = file_path(out, stem);
+            set.write_cache(&path)?;
+            Ok((set.vertex_count(), set.face_count(), file_info(path)?))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let manifest = out.join("benchmark.json");
+    let json = manifest_json(config, &identities, written[0].0, written[0].1);
+    std::fs::write(&manifest, json).map_err(DataError::io(&manifest))?;
+    let mut files: Vec<WrittenFile> = written.iter().map(|w| w.2.clone()).collect();
+    files.push(file_info(manifest)?);
+    Ok(BenchmarkReport {
+        vertices: written[0].0,
+        faces: written[0].1,
+        files,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn file_info(path: PathBuf) -> Result<WrittenFile> {
+    let bytes = std::fs::metadata(&path).map_err(DataError::io(&path))?.len();
+    Ok(WrittenFile { path, bytes })
+}
+
+/// The parameters of `p` as a JSON object.
+pub fn params_json(p: &MacroParams) -> serde_json::Value {
+    serde_json::json!({
+        "gender": p.gender, "age": p.age, "muscle": p.muscle, "weight": p.weight,
+        "height": p.height, "proportions": p.proportions, "race": p.race,
+    })
+}
+
+fn manifest_json(
+    config: &BenchmarkConfig,
+    identities: &[MacroParams],
+    vertices: usize,
+    faces: usize,
+) -> String {
+    let ids: Vec<_> = identities
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            serde_json::json!({
+                "file": format!("{}.{EXTENSION}", test_stem(i)),
+                "spread": if i < config.close { CLOSE_SIGMA } else { WIDE_SIGMA },
+                "params": params_json(p),
+            })
+        })
+        .collect();
+    let v = serde_json::json!({
+        "generator": "npr-data anny::benchmark (cargo xtask make-body-benchmark)",
+        "source": "anny 0.6.2 wheel, MakeHuman/MPFB2 assets (CC0 1.0)",
+        "topology": if config.reduced { REDUCED_TOPOLOGY } else { "hm08 body group" },
+        "vertices": vertices,
+        "faces": faces,
+        "train_poses": config.train_poses,
+        "test_poses": config.test_poses,
+        "seeds": {"train": config.train_seed, "test": config.test_seed, "identities": config.identity_seed},
+        "default_identity": params_json(&MacroParams::default()),
+        "train": format!("train.{EXTENSION}"),
+        "test_source": format!("test-source.{EXTENSION}"),
+        "test_identities": ids,
+    });
+    serde_json::to_string_pretty(&v).expect("JSON values serialize")
+}

@@ -1,0 +1,51 @@
+//! Joint ranges of the pose sampler, in each bone's rest frame ([`super::Joints`]).
+//!
+//! Angles are XYZ Euler angles in degrees about the bone frame: `x` (flexion/extension; a
+//! positive angle swings the bone towards its `z` axis: backwards for bones hanging down,
+//! forwards for bones pointing up), `y` (twist about the bone), `z` (a positive angle swings
+//! the bone towards its `−x`: adduction of the left limbs, abduction of the right ones, a bend
+//! to the subject's right for the spine). The rest pose is MakeHuman's A-pose (arms about 45°
+//! below horizontal), so 0 is "as at rest".
+//!
+//! The ranges were set from anatomical ranges of motion, then narrowed until the checks of
+//! [`super::pose_stats`] over 300 sampled poses were acceptable (`docs/data.md` has the
+//! figures).
+
+/// Range of one joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointLimit {
+    /// Bone name.
+    pub bone: &'static str,
+    /// `[min, max]` about x, y, z of the bone frame, degrees; each contains 0.
+    pub range: [[f64; 2]; 3],
+}
+
+const fn limit(bone: &'static str, x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> JointLimit {
+    JointLimit {
+        bone,
+        range: [x, y, z],
+    }
+}
+
+/// The joints the sampler moves, with their ranges.
+pub const MAIN_JOINT_LIMITS: [JointLimit; 19] = [
+    limit("spine05", [-10.0, 20.0], [-10.0, 10.0], [-8.0, 8.0]),
+    limit("spine03", [-8.0, 15.0], [-10.0, 10.0], [-8.0, 8.0]),
+    limit("spine01", [-5.0, 10.0], [-10.0, 10.0], [-5.0, 5.0]),
+    limit("neck02", [-20.0, 30.0], [-30.0, 30.0], [-15.0, 15.0]),
+    limit("head", [-15.0, 20.0], [-20.0, 20.0], [-10.0, 10.0]),
+    limit("clavicle.L", [-5.0, 15.0], [-5.0, 5.0], [-10.0, 10.0]),
+    limit("clavicle.R", [-15.0, 5.0], [-5.0, 5.0], [-10.0, 10.0]),
+    limit("upperarm01.L", [-80.0, 25.0], [-30.0, 30.0], [-70.0, 15.0]),
+    limit("upperarm01.R", [-80.0, 25.0], [-30.0, 30.0], [-15.0, 70.0]),
+    limit("lowerarm01.L", [-100.0, 0.0], [-20.0, 20.0], [-3.0, 3.0]),
+    limit("lowerarm01.R", [-100.0, 0.0], [-20.0, 20.0], [-3.0, 3.0]),
+    limit("wrist.L", [-40.0, 40.0], [-10.0, 10.0], [-15.0, 15.0]),
+    limit("wrist.R", [-40.0, 40.0], [-10.0, 10.0], [-15.0, 15.0]),
+    limit("upperleg01.L", [-70.0, 15.0], [-20.0, 20.0], [-25.0, 10.0]),
+    limit("upperleg01.R", [-70.0, 15.0], [-20.0, 20.0], [-10.0, 25.0]),
+    limit("lowerleg01.L", [0.0, 100.0], [-5.0, 5.0], [-2.0, 2.0]),
+    limit("lowerleg01.R", [0.0, 100.0], [-5.0, 5.0], [-2.0, 2.0]),
+    limit("foot.L", [-15.0, 35.0], [-8.0, 8.0], [-10.0, 10.0]),
+    limit("foot.R", [-15.0, 35.0], [-8.0, 8.0], [-10.0, 10.0]),
+];

@@ -1,0 +1,148 @@
+//! The small body data set committed under `assets/body/`, so training runs offline on a fresh
+//! machine (MakeHuman/MPFB2 assets, CC0 1.0, via anny 0.6.2; see `assets/README.md`).
+//!
+//! A subset of the reduced body benchmark ([`crate::anny::benchmark`], default seeds), on the
+//! 1229-vertex topology, positions rounded to f32 precision (relative error ≤ 6e-8) and stored
+//! as gzip pose caches:
+//!
+//! | file | template | poses |
+//! | --- | --- | --- |
+//! | `train.poseset.gz` | default identity at rest | the first [`TRAIN_POSES`] training poses |
+//! | `test-source.poseset.gz` | default identity at rest | the first [`TEST_POSES`] test poses |
+//! | `test-00.poseset.gz` | test identity 00 (close) at rest | the same test poses (ground truth) |
+//! | `test-10.poseset.gz` | test identity 10 (first wide one) at rest | the same test poses |
+//!
+//! `identities.json` lists the seeds and the two identities' parameters.
+//! `cargo xtask make-body-benchmark --assets` regenerates it all.
+
+use std::path::{Path, PathBuf};
+
+use npr_geom::DVec3;
+
+use crate::anny::AnnyModel;
+use crate::anny::benchmark::{BenchmarkConfig, Resolution, WrittenFile, test_stem};
+use crate::{DataError, PoseSet, Result};
+
+/// Training poses stored.
+pub const TRAIN_POSES: usize = 64;
+/// Test poses stored per identity.
+pub const TEST_POSES: usize = 16;
+/// Test identities stored (indices into the benchmark's 40).
+pub const TEST_IDENTITIES: [usize; 2] = [0, 10];
+
+/// The embedded body sets.
+#[derive(Clone, Debug)]
+pub struct EmbeddedBody {
+    /// Default identity: rest template and [`TRAIN_POSES`] training poses.
+    pub train: PoseSet,
+    /// Default identity in the [`TEST_POSES`] test poses (the poses to transfer).
+    pub test_source: PoseSet,
+    /// For each of [`TEST_IDENTITIES`]: the identity at rest and in the same test poses.
+    pub tests: Vec<PoseSet>,
+}
+
+/// `assets/body/` of the workspace.
+pub fn assets_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/body")
+}
+
+fn gz_path(dir: &Path, stem: &str) -> PathBuf {
+    dir.join(format!("{stem}.poseset.gz"))
+}
+
+/// Loads the committed sets from [`assets_dir`].
+pub fn default_body() -> Result<EmbeddedBody> {
+    load_from(&assets_dir())
+}
+
+/// Loads the sets from `dir` (laid out as [`assets_dir`]).
+pub fn load_from(dir: &Path) -> Result<EmbeddedBody> {
+    let read = |stem: &str| {
+        let path = gz_path(dir, stem);
+        if !path.is_file() {
+            return Err(DataError::Missing {
+                path,
+                hint: "the embedded body is committed under assets/body/; regenerate it with \
+                       `cargo xtask make-body-benchmark --assets`"
+                    .into(),
+            });
+        }
+        PoseSet::read_cache_gz(path)
+    };
+    Ok(EmbeddedBody {
+        train: read("train")?,
+        test_source: read("test-source")?,
+        tests: TEST_IDENTITIES
+            .iter()
+            .map(|&i| read(&test_stem(i)))
+            .collect::<Result<_>>()?,
+    })
+}
+
+/// The set with every coordinate rounded to the nearest f32.
+fn rounded(set: &PoseSet) -> Result<PoseSet> {
+    let round = |m: &npr_geom::TriMesh| {
+        let p: Vec<DVec3> = m
+            .positions()
+            .iter()
+            .map(|p| p.as_vec3().as_dvec3())
+            .collect();
+        m.with_positions(m.name().to_owned(), p)
+    };
+    let poses = set
+        .poses()
+        .iter()
+        .map(round)
+        .collect::<npr_geom::Result<Vec<_>>>()?;
+    PoseSet::new(set.name(), round(set.template())?, poses)
+}
+
+/// Generates the embedded sets from the model into `dir`.
+pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFile>> {
+    std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
+    let config = BenchmarkConfig {
+        train_poses: TRAIN_POSES,
+        test_poses: TEST_POSES,
+        reduced: true,
+        ..BenchmarkConfig::default()
+    };
+    let resolution = Resolution::of(model, &config)?;
+    let train = config.train_rotations(model)?;
+    let test = config.test_rotations(model)?;
+    let identities = config.identities();
+    let default = crate::anny::MacroParams::default();
+    let mut jobs = vec![
+        ("train".to_owned(), default, &train),
+        ("test-source".to_owned(), default, &test),
+    ];
+    for &i in &TEST_IDENTITIES {
+        jobs.push((test_stem(i), identities[i], &test));
+    }
+    let mut out = Vec::new();
+    let ids: Vec<_> = TEST_IDENTITIES
+        .iter()
+        .map(|&i| {
+            serde_json::json!({
+                "file": format!("{}.poseset.gz", test_stem(i)),
+                "benchmark_index": i,
+                "params": crate::anny::benchmark::params_json(&identities[i]),
+            })
+        })
+        .collect();
+    let manifest = dir.join("identities.json");
+    let json = serde_json::to_string_pretty(&serde_json::json!({
+        "source": "anny 0.6.2 wheel, MakeHuman/MPFB2 assets (CC0 1.0); cargo xtask make-body-benchmark --assets",
+        "seeds": {"train": config.train_seed, "test": config.test_seed, "identities": config.identity_seed},
+        "test_identities": ids,
+    }))
+    .expect("JSON values serialize");
+    std::fs::write(&manifest, json).map_err(DataError::io(&manifest))?;
+    for (stem, params, poses) in jobs {
+        let set = rounded(&resolution.posed_set(model, &stem, &params, poses)?)?;
+        let path = gz_path(dir, &stem);
+        set.write_cache_gz(&path)?;
+        let bytes = std::fs::metadata(&path).map_err(DataError::io(&path))?.len();
+        out.push(WrittenFile { path, bytes });
+    }
+    Ok(out)
+}

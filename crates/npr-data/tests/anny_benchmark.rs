@@ -1,0 +1,125 @@
+//! The reduced topology mapping and the body benchmark; skips unless `cargo xtask fetch-data`
+//! has unpacked the anny assets in target/anny/.
+
+use std::sync::OnceLock;
+
+use npr_data::PoseSet;
+use npr_data::anny::benchmark::{BenchmarkConfig, Resolution, file_path, make_benchmark};
+use npr_data::anny::{
+    AnnyModel, BODY_VERTICES, MacroParams, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE, fetch,
+    mean_distance, read_topology_file,
+};
+use npr_geom::DVec3;
+
+fn model() -> Option<&'static AnnyModel> {
+    static MODEL: OnceLock<Option<AnnyModel>> = OnceLock::new();
+    MODEL
+        .get_or_init(|| {
+            let dir = fetch::default_dir();
+            if !fetch::is_fetched(&dir) {
+                eprintln!(
+                    "skipping: anny assets absent in {} (run `cargo xtask fetch-data`)",
+                    dir.display()
+                );
+                return None;
+            }
+            Some(AnnyModel::load(fetch::data_root(&dir)).unwrap())
+        })
+        .as_ref()
+}
+
+fn retopology() -> Option<&'static Retopology> {
+    static R: OnceLock<Option<Retopology>> = OnceLock::new();
+    R.get_or_init(|| Some(Retopology::load(model()?, REDUCED_TOPOLOGY).unwrap()))
+        .as_ref()
+}
+
+#[test]
+fn reduced_topology_aligns_with_the_body() {
+    let (Some(m), Some(r)) = (model(), retopology()) else {
+        return;
+    };
+    assert_eq!(r.mesh().vertex_count(), 1229);
+    let a = r.alignment();
+    eprintln!("{REDUCED_TOPOLOGY} × {TOPOLOGY_SCALE}: {a:?}");
+    assert!(a.mean < 1e-3 * a.body_height, "{a:?}");
+    // anny's +90° about x applied to the topology alone (not to the body) does not fit.
+    let file = read_topology_file(m, REDUCED_TOPOLOGY).unwrap();
+    let rotated: Vec<DVec3> = file
+        .positions()
+        .iter()
+        .map(|p| TOPOLOGY_SCALE * DVec3::new(p.x, -p.z, p.y))
+        .collect();
+    let off = mean_distance(m.body(), &rotated).unwrap();
+    eprintln!("with R_x(90°) on the topology only: mean distance {off:.3}");
+    assert!(off > 100.0 * a.mean);
+}
+
+#[test]
+fn reduced_weights_and_identities_follow_the_body() {
+    let (Some(m), Some(r)) = (model(), retopology()) else {
+        return;
+    };
+    assert!(r.weights().max_sum_error() < 1e-9);
+    // A shaped identity maps by the same barycentric coordinates: the reduced body lies on the
+    // shaped full body.
+    let p = MacroParams {
+        weight: 0.9,
+        height: 0.2,
+        ..MacroParams::default()
+    };
+    let all = m.identity_positions(&p).unwrap();
+    let full = m.body().with_positions("shaped", all[..BODY_VERTICES].to_vec()).unwrap();
+    let reduced = r.map_positions(full.positions()).unwrap();
+    let d = mean_distance(&full, &reduced).unwrap();
+    assert!(d < 1e-9, "{d}");
+    // Posed: the reduced pose stays close to the full-resolution pose surface.
+    let poses = BenchmarkConfig::default().test_rotations(m).unwrap();
+    let poses = &poses[..2];
+    let f = Resolution::Full.posed_set(m, "f", &p, poses).unwrap();
+    let red = Resolution::Reduced(Box::new(r.clone()))
+        .posed_set(m, "r", &p, poses)
+        .unwrap();
+    for (a, b) in f.poses().iter().zip(red.poses()) {
+        let d = mean_distance(a, b.positions()).unwrap();
+        eprintln!("reduced pose vs full pose surface: mean distance {d:.4} dm");
+        assert!(d < 0.02, "{d}");
+    }
+}
+
+#[test]
+fn small_benchmark_is_seeded_and_complete() {
+    let Some(m) = model() else { return };
+    let config = BenchmarkConfig {
+        train_poses: 3,
+        test_poses: 2,
+        close: 1,
+        wide: 1,
+        reduced: true,
+        ..BenchmarkConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let report = make_benchmark(m, &config, dir.path()).unwrap();
+    assert_eq!((report.vertices, report.files.len()), (1229, 5));
+    let train = PoseSet::read_cache(file_path(dir.path(), "train")).unwrap();
+    let source = PoseSet::read_cache(file_path(dir.path(), "test-source")).unwrap();
+    let t0 = PoseSet::read_cache(file_path(dir.path(), "test-00")).unwrap();
+    let t1 = PoseSet::read_cache(file_path(dir.path(), "test-01")).unwrap();
+    assert_eq!((train.len(), source.len(), t0.len(), t1.len()), (3, 2, 2, 2));
+    assert_eq!(train.template().positions(), source.template().positions());
+    assert_ne!(train.poses()[0].positions(), source.poses()[0].positions());
+    assert_ne!(t0.template().positions(), t1.template().positions());
+    assert_eq!(train.template().faces(), t1.template().faces());
+    // Regenerating gives the same bytes.
+    let again = tempfile::tempdir().unwrap();
+    make_benchmark(m, &config, again.path()).unwrap();
+    for f in ["train", "test-source", "test-00", "test-01"] {
+        let a = std::fs::read(file_path(dir.path(), f)).unwrap();
+        let b = std::fs::read(file_path(again.path(), f)).unwrap();
+        assert!(a == b, "{f} differs between runs");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("benchmark.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["test_identities"].as_array().unwrap().len(), 2);
+}

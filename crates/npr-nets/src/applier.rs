@@ -1,0 +1,118 @@
+//! The pose appliers h: ([`PoseLatent`], target template) → per-face Jacobians or vertices.
+
+use candle_core::{Device, Module, Tensor};
+use candle_nn::VarBuilder;
+use npr_geom::DVec3;
+use npr_geom::sampling::KnnIndex;
+
+use crate::extractor::positions_tensor;
+use crate::layers::{CrossAttention, CrossAttentionInput, Dense, Neighbourhood};
+use crate::{ApplierConfig, ApplierOutput, NetsError, PoseLatent, Result};
+
+/// One residual block of the head: `h ← h + fc2(ReLU(fc1(ReLU(h)) + proj(a)))`.
+#[derive(Clone, Debug)]
+struct HeadBlock {
+    fc1: Dense,
+    fc2: Dense,
+    proj: Dense,
+}
+
+/// The pose applier h.
+///
+/// Queries are points of the TARGET template at rest (face centroids for
+/// [`ApplierOutput::Jacobians`], vertices for [`ApplierOutput::Vertices`]); each attends to its
+/// k nearest keypoints plus the global token ([`CrossAttention`]), then a residual head
+/// `Linear(width → head) · blocks · ReLU · Linear(head → out)` decodes it, its last layer
+/// zero-initialized. The zero output is read as "no deformation": the Jacobian variant returns
+/// `I + out` (the identity Jacobian solves to the template itself, since the solve discards the
+/// normal component) and the vertex variant `q + out`, so training starts from the template.
+///
+/// Checkpoint names: `attn`, `input`, `block{i}.{fc1,fc2,proj}`, `out`.
+#[derive(Clone, Debug)]
+pub struct PoseApplier {
+    config: ApplierConfig,
+    device: Device,
+    attn: CrossAttention,
+    input: Dense,
+    blocks: Vec<HeadBlock>,
+    out: Dense,
+}
+
+impl PoseApplier {
+    /// Builds the layers; `config` must be valid ([`crate::NetsConfig::validate`]).
+    pub fn new(config: ApplierConfig, vb: VarBuilder) -> Result<Self> {
+        let (a, h) = (config.width, config.head_width);
+        let out_dim = match config.output {
+            ApplierOutput::Jacobians => 9,
+            ApplierOutput::Vertices => 3,
+        };
+        Ok(Self {
+            config,
+            device: vb.device().clone(),
+            attn: CrossAttention::new(config.latent_dim, a, vb.pp("attn"))?,
+            input: Dense::new(a, h, vb.pp("input"))?,
+            blocks: (0..config.head_blocks)
+                .map(|i| {
+                    let vb = vb.pp(format!("block{i}"));
+                    Ok(HeadBlock {
+                        fc1: Dense::new(h, h, vb.pp("fc1"))?,
+                        fc2: Dense::new(h, h, vb.pp("fc2"))?,
+                        proj: Dense::new(a, h, vb.pp("proj"))?,
+                    })
+                })
+                .collect::<candle_core::Result<_>>()?,
+            out: Dense::zeroed(h, out_dim, vb.pp("out"))?,
+        })
+    }
+
+    /// The sizes.
+    pub fn config(&self) -> &ApplierConfig {
+        &self.config
+    }
+
+    /// Applies `latent` at `queries  #Q by 3` → `J  #Q by 3 by 3` (row-major, npr-geom's layout)
+    /// or `V  #Q by 3`.
+    pub fn forward(&self, latent: &PoseLatent, queries: &[DVec3]) -> Result<Tensor> {
+        if latent.features().dim(1)? != self.config.latent_dim {
+            return Err(NetsError::LatentShape {
+                keypoints: latent.keypoints().dims().to_vec(),
+                features: latent.features().dims().to_vec(),
+                global: latent.global().dims().to_vec(),
+                dim: self.config.latent_dim,
+            });
+        }
+        if queries.is_empty() {
+            return Err(NetsError::TooFewPoints {
+                what: "applier queries",
+                needed: 1,
+                got: 0,
+            });
+        }
+        let index = KnnIndex::new(&latent.keypoint_positions()?)?;
+        let nearest = Neighbourhood::from_knn(
+            &index.query(queries, self.config.k.min(index.len()))?,
+            &self.device,
+        )?;
+        let q = positions_tensor(queries, &self.device)?;
+        let a = self.attn.forward(CrossAttentionInput {
+            features: latent.features(),
+            keypoints: latent.keypoints(),
+            global: latent.global(),
+            queries: &q,
+            nearest: &nearest,
+        })?;
+        let mut h = self.input.forward(&a)?;
+        for b in &self.blocks {
+            let inner = b.fc1.forward(&h.relu()?)?.add(&b.proj.forward(&a)?)?;
+            h = (h + b.fc2.forward(&inner.relu()?)?)?;
+        }
+        let out = self.out.forward(&h.relu()?)?;
+        Ok(match self.config.output {
+            ApplierOutput::Jacobians => {
+                let eye = Tensor::eye(3, out.dtype(), &self.device)?.reshape((1, 9))?;
+                out.broadcast_add(&eye)?.reshape((queries.len(), 3, 3))?
+            }
+            ApplierOutput::Vertices => (out + q)?,
+        })
+    }
+}

@@ -1,0 +1,209 @@
+//! Network sizes: [`NetsConfig::default`] is the authors' configuration, [`NetsConfig::small`]
+//! one that trains on a 2-core CPU in minutes.
+
+use serde::{Deserialize, Serialize};
+
+use crate::layers::{NormKind, Pooling};
+use crate::{NetsError, Result};
+
+/// What the pose extractor reads from a posed mesh.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TokenKind {
+    /// One token per face: posed centroid (position) and the 3×3 Jacobian relative to the
+    /// template, flattened to 9 input channels (the main method, Sec. 3.3).
+    #[default]
+    Faces,
+    /// One token per vertex: its posed position, also the 3 input channels (Sec. 3.2).
+    Vertices,
+}
+
+impl TokenKind {
+    /// Input channels per token.
+    pub fn channels(self) -> usize {
+        match self {
+            TokenKind::Faces => 9,
+            TokenKind::Vertices => 3,
+        }
+    }
+}
+
+/// What the pose applier predicts per query.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ApplierOutput {
+    /// Queries are target face centroids; the output is each face's 3×3 Jacobian (solve with
+    /// npr-poisson for vertices).
+    #[default]
+    Jacobians,
+    /// Queries are target vertices; the output is each vertex's new position.
+    Vertices,
+}
+
+/// Sizes of the pose extractor g.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ExtractorConfig {
+    /// Input token kind.
+    pub tokens: TokenKind,
+    /// Subsample the input to this many tokens by FPS before the first block (`None`: all).
+    pub max_input_tokens: Option<usize>,
+    /// Width of the first two levels (the authors' 120).
+    pub token_width: usize,
+    /// Width of the last level and of the keypoint features `D` (256).
+    pub latent_dim: usize,
+    /// Neighbours of the first block, among all input tokens (10).
+    pub k_input: usize,
+    /// Neighbours pooled by each transition down (16).
+    pub k_down: usize,
+    /// Neighbours of the blocks after each transition (16).
+    pub k_block: usize,
+    /// Points after the first transition (500; fewer if the input has fewer).
+    pub mid_points: usize,
+    /// Keypoints `K` after the second transition (100).
+    pub keypoints: usize,
+    /// Full self-attention blocks over the keypoints (3).
+    pub full_attention_blocks: usize,
+    /// Heads of those blocks.
+    pub heads: usize,
+    /// Normalization of every block.
+    pub norm: NormKind,
+    /// Pooling of the transitions down.
+    pub pooling: Pooling,
+}
+
+impl Default for ExtractorConfig {
+    fn default() -> Self {
+        Self {
+            tokens: TokenKind::Faces,
+            max_input_tokens: None,
+            token_width: 120,
+            latent_dim: 256,
+            k_input: 10,
+            k_down: 16,
+            k_block: 16,
+            mid_points: 500,
+            keypoints: 100,
+            full_attention_blocks: 3,
+            heads: 4,
+            norm: NormKind::Layer,
+            pooling: Pooling::Attentive,
+        }
+    }
+}
+
+/// Sizes of the pose applier h.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ApplierConfig {
+    /// Jacobians per face or positions per vertex.
+    pub output: ApplierOutput,
+    /// Keypoint feature width `D`; must equal the extractor's.
+    pub latent_dim: usize,
+    /// Cross-attention width (200).
+    pub width: usize,
+    /// Nearest keypoints per query (7), plus the global token.
+    pub k: usize,
+    /// Width of the residual head (128).
+    pub head_width: usize,
+    /// Residual blocks of the head (5).
+    pub head_blocks: usize,
+}
+
+impl Default for ApplierConfig {
+    fn default() -> Self {
+        Self {
+            output: ApplierOutput::Jacobians,
+            latent_dim: 256,
+            width: 200,
+            k: 7,
+            head_width: 128,
+            head_blocks: 5,
+        }
+    }
+}
+
+/// The sizes of a pose extractor and its pose applier.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NetsConfig {
+    /// The pose extractor g.
+    pub extractor: ExtractorConfig,
+    /// The pose applier h.
+    pub applier: ApplierConfig,
+}
+
+impl NetsConfig {
+    /// A configuration that trains on a 2-core CPU in minutes: K = 48 keypoints of D = 64,
+    /// widths 32/64, 192 mid-level points, one full-attention block, head 64 × 3, input
+    /// subsampled to at most 1500 tokens.
+    pub fn small() -> Self {
+        Self {
+            extractor: ExtractorConfig {
+                max_input_tokens: Some(1500),
+                token_width: 32,
+                latent_dim: 64,
+                mid_points: 192,
+                keypoints: 48,
+                full_attention_blocks: 1,
+                ..ExtractorConfig::default()
+            },
+            applier: ApplierConfig {
+                latent_dim: 64,
+                width: 64,
+                head_width: 64,
+                head_blocks: 3,
+                ..ApplierConfig::default()
+            },
+        }
+    }
+
+    /// The same sizes for the vertex variant of Sec. 3.2: vertex tokens in, vertex positions
+    /// out.
+    pub fn vertex_variant(mut self) -> Self {
+        self.extractor.tokens = TokenKind::Vertices;
+        self.applier.output = ApplierOutput::Vertices;
+        self
+    }
+
+    /// Checks that the sizes fit together.
+    pub fn validate(&self) -> Result<()> {
+        let (e, a) = (&self.extractor, &self.applier);
+        let bad = |m: String| Err(NetsError::InvalidConfig(m));
+        if e.latent_dim != a.latent_dim {
+            return bad(format!(
+                "extractor latent_dim {} differs from applier latent_dim {}",
+                e.latent_dim, a.latent_dim
+            ));
+        }
+        let sizes = [
+            ("token_width", e.token_width),
+            ("latent_dim", e.latent_dim),
+            ("k_input", e.k_input),
+            ("k_down", e.k_down),
+            ("k_block", e.k_block),
+            ("keypoints", e.keypoints),
+            ("heads", e.heads),
+            ("applier width", a.width),
+            ("applier k", a.k),
+            ("head_width", a.head_width),
+        ];
+        if let Some((name, _)) = sizes.iter().find(|(_, v)| *v == 0) {
+            return bad(format!("{name} must be positive"));
+        }
+        if e.latent_dim % e.heads != 0 {
+            return bad(format!(
+                "{} heads do not divide latent_dim {}",
+                e.heads, e.latent_dim
+            ));
+        }
+        if e.mid_points < e.keypoints {
+            return bad(format!(
+                "mid_points {} is below keypoints {}",
+                e.mid_points, e.keypoints
+            ));
+        }
+        if e.max_input_tokens.is_some_and(|m| m < e.mid_points) {
+            return bad(format!(
+                "max_input_tokens {:?} is below mid_points {}",
+                e.max_input_tokens, e.mid_points
+            ));
+        }
+        Ok(())
+    }
+}

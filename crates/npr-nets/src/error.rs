@@ -1,0 +1,82 @@
+//! The error type of npr-nets.
+//!
+//! Every variant names what was wrong (with expected and actual sizes or names) so the message
+//! can be shown to a user as it is.
+
+use std::path::PathBuf;
+
+/// Result with [`NetsError`] as the default error.
+pub type Result<T, E = NetsError> = std::result::Result<T, E>;
+
+/// What went wrong while building, running, saving or loading a network.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum NetsError {
+    /// A tensor operation failed (shape or device errors inside a layer).
+    #[error("tensor operation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// Sampling or nearest-neighbour search on the input points failed.
+    #[error("geometry query failed: {0}")]
+    Geom(#[from] npr_geom::GeomError),
+    /// A configuration is inconsistent.
+    #[error("invalid network configuration: {0}")]
+    InvalidConfig(String),
+    /// The input has fewer points than the network needs.
+    #[error("{what}: {got} points given but the configuration needs at least {needed}")]
+    TooFewPoints {
+        /// Which input (tokens, keypoints, queries).
+        what: &'static str,
+        /// The minimum count.
+        needed: usize,
+        /// The count given.
+        got: usize,
+    },
+    /// The tokens are of the wrong kind or their arrays disagree in length.
+    #[error("bad tokens: {0}")]
+    Tokens(String),
+    /// A pose latent has inconsistent shapes.
+    #[error(
+        "bad pose latent: keypoints {keypoints:?}, features {features:?}, global {global:?}; expected [K, 3], [K, {dim}] and [{dim}]"
+    )]
+    LatentShape {
+        /// Shape of the keypoints.
+        keypoints: Vec<usize>,
+        /// Shape of the features.
+        features: Vec<usize>,
+        /// Shape of the global code.
+        global: Vec<usize>,
+        /// Feature dimension the network expects.
+        dim: usize,
+    },
+    /// Reading or writing a checkpoint file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A checkpoint's configuration file is not valid JSON for this version.
+    #[error("{}: not a valid npr-nets checkpoint configuration: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: serde_json::Error,
+    },
+    /// A checkpoint's tensors do not match the network its configuration describes.
+    #[error(
+        "{}: the checkpoint does not match its configuration: missing {missing:?}, unexpected {unexpected:?}, wrong shape or dtype {mismatched:?}",
+        path.display()
+    )]
+    CheckpointMismatch {
+        /// The safetensors file.
+        path: PathBuf,
+        /// Parameters the network has and the file lacks.
+        missing: Vec<String>,
+        /// Tensors in the file the network does not have.
+        unexpected: Vec<String>,
+        /// `name: expected … found …` for every tensor of the wrong shape or dtype.
+        mismatched: Vec<String>,
+    },
+}

@@ -1,0 +1,72 @@
+//! Normalization over channels (LayerNorm) or over the points of one input (instance statistics).
+
+use candle_core::{D, Module, Result, Tensor};
+use candle_nn::{Init, VarBuilder};
+use serde::{Deserialize, Serialize};
+
+use super::{broadcast_rows, on_rows};
+
+/// Which statistics a [`Norm`] uses.
+///
+/// The authors use BatchNorm with batch size 1 and never switch to eval mode, so its statistics
+/// are those of the current input over its points: [`NormKind::Instance`] reproduces that.
+/// [`NormKind::Layer`] (the default) normalizes each point over its channels instead: it does not
+/// couple points, so a point's output does not depend on which other points were sampled, and it
+/// stays defined for the tiny sets of the last levels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum NormKind {
+    /// LayerNorm: per point, over its channels.
+    #[default]
+    Layer,
+    /// Per channel, over the points (BatchNorm with batch 1 in train mode).
+    Instance,
+}
+
+/// Normalization with a learned affine map: `x  … by C` → same shape.
+///
+/// Parameters: `gamma  C` (ones), `beta  C` (zeros).
+#[derive(Clone, Debug)]
+pub struct Norm {
+    kind: NormKind,
+    gamma: Tensor,
+    beta: Tensor,
+}
+
+const EPS: f64 = 1e-5;
+
+impl Norm {
+    /// A normalization of `dim` channels.
+    pub fn new(kind: NormKind, dim: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            kind,
+            gamma: vb.get_with_hints(dim, "gamma", Init::Const(1.0))?,
+            beta: vb.get_with_hints(dim, "beta", Init::Const(0.0))?,
+        })
+    }
+}
+
+impl Module for Norm {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        on_rows(x, |x| {
+            let n = x.dim(0)?;
+            let normalized = match self.kind {
+                NormKind::Layer => {
+                    let centred = x.broadcast_sub(&x.mean_keepdim(D::Minus1)?)?;
+                    let var = centred.sqr()?.mean_keepdim(D::Minus1)?;
+                    centred.broadcast_div(&(var + EPS)?.sqrt()?)?
+                }
+                NormKind::Instance => {
+                    // Column means as a matmul with a ones row: see `broadcast_rows`.
+                    let ones = Tensor::ones((1, n), x.dtype(), x.device())?;
+                    let mean = (ones.matmul(x)? / n as f64)?;
+                    let centred = x.sub(&broadcast_rows(&mean, n)?)?;
+                    let var = (ones.matmul(&centred.sqr()?)? / n as f64)?;
+                    centred.div(&broadcast_rows(&(var + EPS)?.sqrt()?, n)?)?
+                }
+            };
+            normalized
+                .mul(&broadcast_rows(&self.gamma, n)?)?
+                .add(&broadcast_rows(&self.beta, n)?)
+        })
+    }
+}

@@ -1,0 +1,46 @@
+//! # npr-nets
+//!
+//! The networks of npr (Sec. 3.2–3.3 of the paper), in candle:
+//!
+//! - [`layers`]: Point Transformer building blocks — vector self-attention over k nearest
+//!   neighbours ([`layers::VectorAttention`]), transition down by FPS + kNN pooling
+//!   ([`layers::TransitionDown`]), full self-attention over a small set
+//!   ([`layers::FullAttention`]), the applier's cross-attention ([`layers::CrossAttention`]),
+//!   point-wise MLPs, normalization. Neighbour and FPS indices are computed outside autograd by
+//!   npr-geom (k-d tree kNN, bucket FPS) and used with `index_select`.
+//! - [`PoseExtractor`] (g): [`Tokens`] of a posed mesh (faces: centroid + 3×3 Jacobian relative
+//!   to the template; or vertices) → [`PoseLatent`] (K keypoints `#K by 3`, features `#K by D`,
+//!   global code `D`). Stack: `embed` (C → w0), block (k_input) over all (or FPS-subsampled)
+//!   tokens, transition down to `mid_points`, MLP + block, `lift` (w0 → D), transition down to K,
+//!   MLP + block, full self-attention blocks, `global = MLP(max-pool)`.
+//! - [`PoseApplier`] (h): (latent, target template points) → per-face Jacobians `#F by 3 by 3`
+//!   (solve with npr-poisson) or vertex positions `#V by 3`.
+//! - [`PoseNets`]: both with one parameter map, seeded initialization and safetensors
+//!   checkpoints with the [`NetsConfig`] beside them as JSON.
+//!
+//! Everything runs in f32 on the device of the `VarBuilder`; the `cuda` feature builds candle
+//! with CUDA (index computation stays on the host, only index tensors cross).
+//!
+//! Normalization defaults to LayerNorm ([`layers::NormKind`]): the authors' BatchNorm with
+//! batch 1 in train mode is per-input instance statistics over points, available as
+//! [`layers::NormKind::Instance`]; LayerNorm is the closest stable equivalent, since it does not
+//! couple points and stays defined for the small sets of the last levels.
+
+mod applier;
+mod config;
+mod error;
+mod extractor;
+mod init;
+mod latent;
+mod model;
+mod tokens;
+
+pub mod layers;
+
+pub use applier::PoseApplier;
+pub use config::{ApplierConfig, ApplierOutput, ExtractorConfig, NetsConfig, TokenKind};
+pub use error::{NetsError, Result};
+pub use extractor::{ExtractorPlan, PoseExtractor};
+pub use latent::PoseLatent;
+pub use model::{CHECKPOINT_FORMAT, PoseNets};
+pub use tokens::Tokens;

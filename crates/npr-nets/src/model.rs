@@ -1,0 +1,181 @@
+//! [`PoseNets`]: an extractor and an applier sharing one parameter map, with seeded
+//! initialization and safetensors checkpoints.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use candle_core::Device;
+use candle_nn::VarMap;
+use serde::{Deserialize, Serialize};
+
+use crate::init::SeededInit;
+use crate::{NetsConfig, NetsError, PoseApplier, PoseExtractor, Result};
+
+/// The checkpoint format tag written beside the weights.
+pub const CHECKPOINT_FORMAT: &str = "npr-nets/1";
+
+/// The JSON file beside a checkpoint's safetensors.
+#[derive(Serialize, Deserialize)]
+struct CheckpointMeta {
+    format: String,
+    config: NetsConfig,
+}
+
+/// A pose extractor g (parameters under `extractor.`) and a pose applier h (under `applier.`),
+/// trained jointly.
+#[derive(Clone)]
+pub struct PoseNets {
+    config: NetsConfig,
+    varmap: VarMap,
+    extractor: PoseExtractor,
+    applier: PoseApplier,
+}
+
+impl std::fmt::Debug for PoseNets {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PoseNets")
+            .field("config", &self.config)
+            .field("parameters", &self.varmap.all_vars().len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl PoseNets {
+    /// Builds both networks with parameters drawn from `seed` (the same seed gives the same
+    /// weights, bit for bit).
+    pub fn new(config: NetsConfig, seed: u64, device: &Device) -> Result<Self> {
+        config.validate()?;
+        let varmap = VarMap::new();
+        let vb = SeededInit::var_builder(&varmap, seed, device);
+        Ok(Self {
+            config,
+            extractor: PoseExtractor::new(config.extractor, vb.pp("extractor"))?,
+            applier: PoseApplier::new(config.applier, vb.pp("applier"))?,
+            varmap,
+        })
+    }
+
+    /// The sizes.
+    pub fn config(&self) -> &NetsConfig {
+        &self.config
+    }
+
+    /// The pose extractor g.
+    pub fn extractor(&self) -> &PoseExtractor {
+        &self.extractor
+    }
+
+    /// The pose applier h.
+    pub fn applier(&self) -> &PoseApplier {
+        &self.applier
+    }
+
+    /// Every parameter by name (pass `varmap().all_vars()` to an optimizer).
+    pub fn varmap(&self) -> &VarMap {
+        &self.varmap
+    }
+
+    /// The JSON configuration file of a checkpoint at `weights`: the same path with extension
+    /// `.json`.
+    pub fn config_path(weights: &Path) -> PathBuf {
+        weights.with_extension("json")
+    }
+
+    /// Writes the parameters to `weights` (safetensors) and the configuration to
+    /// [`PoseNets::config_path`].
+    pub fn save(&self, weights: &Path) -> Result<()> {
+        let meta = CheckpointMeta {
+            format: CHECKPOINT_FORMAT.into(),
+            config: self.config,
+        };
+        let json_path = Self::config_path(weights);
+        let json = serde_json::to_string_pretty(&meta).map_err(|source| NetsError::Json {
+            path: json_path.clone(),
+            source,
+        })?;
+        std::fs::write(&json_path, json).map_err(|source| NetsError::Io {
+            path: json_path,
+            source,
+        })?;
+        self.varmap.save(weights)?;
+        Ok(())
+    }
+
+    /// Reads a checkpoint written by [`PoseNets::save`]; fails with
+    /// [`NetsError::CheckpointMismatch`] unless the file holds exactly the parameters of the
+    /// configured networks, with their shapes and dtypes.
+    pub fn load(weights: &Path, device: &Device) -> Result<Self> {
+        let json_path = Self::config_path(weights);
+        let text = std::fs::read_to_string(&json_path).map_err(|source| NetsError::Io {
+            path: json_path.clone(),
+            source,
+        })?;
+        let meta: CheckpointMeta =
+            serde_json::from_str(&text).map_err(|source| NetsError::Json {
+                path: json_path.clone(),
+                source,
+            })?;
+        if meta.format != CHECKPOINT_FORMAT {
+            return Err(NetsError::InvalidConfig(format!(
+                "{}: checkpoint format {:?}, this version reads {CHECKPOINT_FORMAT:?}",
+                json_path.display(),
+                meta.format
+            )));
+        }
+        let nets = Self::new(meta.config, 0, device)?;
+        if !weights.exists() {
+            return Err(NetsError::Io {
+                path: weights.to_path_buf(),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+            });
+        }
+        let stored: BTreeMap<String, candle_core::Tensor> =
+            candle_core::safetensors::load(weights, device)?
+                .into_iter()
+                .collect();
+        let vars = nets
+            .varmap
+            .data()
+            .lock()
+            .map_err(|_| NetsError::InvalidConfig("parameter map lock poisoned".into()))?;
+        let expected: BTreeSet<&String> = vars.keys().collect();
+        let missing: Vec<String> = expected
+            .iter()
+            .filter(|n| !stored.contains_key(n.as_str()))
+            .map(|n| n.to_string())
+            .collect();
+        let unexpected: Vec<String> = stored
+            .keys()
+            .filter(|n| !vars.contains_key(n.as_str()))
+            .cloned()
+            .collect();
+        let mismatched: Vec<String> = stored
+            .iter()
+            .filter_map(|(name, t)| {
+                let var = vars.get(name)?;
+                (var.shape() != t.shape() || var.dtype() != t.dtype()).then(|| {
+                    format!(
+                        "{name}: expected {:?} {:?}, found {:?} {:?}",
+                        var.dtype(),
+                        var.dims(),
+                        t.dtype(),
+                        t.dims()
+                    )
+                })
+            })
+            .collect();
+        if !(missing.is_empty() && unexpected.is_empty() && mismatched.is_empty()) {
+            return Err(NetsError::CheckpointMismatch {
+                path: weights.to_path_buf(),
+                missing,
+                unexpected,
+                mismatched,
+            });
+        }
+        for (name, t) in &stored {
+            vars[name].set(t)?;
+        }
+        drop(vars);
+        Ok(nets)
+    }
+}

@@ -1,0 +1,36 @@
+//! # npr-render
+//!
+//! A small, deterministic software rasterizer, so meshes and results can be looked at without a
+//! 3D viewer: orthographic and perspective [`Camera`]s framed from named [`View`]s, z-buffered
+//! supersampled triangles with flat or smooth Lambert shading, a headlight highlight, tinted back
+//! faces (inside-out or open meshes show), an optional wireframe, per-vertex colours and a
+//! viridis [`colormap`](colormap::colormap) for error heat maps, labelled [`render_grid`]s of
+//! panels, and PNG output.
+//!
+//! Deterministic: the same input gives the same pixels on any number of threads, and
+//! [`write_png`] writes the same bytes for the same pixels.
+//!
+//! Images are `H by W` RGBA8, row-major from the top-left ([`Image`]); meshes are
+//! `npr_geom::TriMesh` (`V  #V by 3`, `F  #F by 3`, counter-clockwise from outside).
+
+mod camera;
+mod error;
+mod grid;
+mod image;
+mod normals;
+mod options;
+mod png_io;
+mod raster;
+mod view;
+
+pub mod colormap;
+pub mod font;
+
+pub use camera::{Camera, Lens, Projected, Projection};
+pub use error::{RenderError, Result};
+pub use grid::{Framing, GridOptions, Panel, render_grid, render_views};
+pub use image::{Image, Rgb, Rgba};
+pub use options::{BACK_FACE_COLOR, Lighting, RenderOptions, SURFACE_COLOR, Shading, Wireframe};
+pub use png_io::{read_png, write_png};
+pub use raster::{Coloring, render};
+pub use view::{Orientation, View};
