@@ -1,9 +1,10 @@
 //! `npr`: the command line of npr.
 //!
-//! Today it has one subcommand, `report`, a geometry report that exercises the whole geometry
-//! kernel on real meshes: loading, validation, cleaning, normalization, the differential
-//! operators (with a consistency check between them), face Jacobians of animated frames, and
-//! farthest-point keypoints. With no mesh given it runs on the characters bundled in `assets/`.
+//! Subcommands: `report`, a geometry report that exercises the whole geometry kernel on real
+//! meshes (loading, validation, cleaning, normalization, the differential operators with a
+//! consistency check between them, face Jacobians of animated frames, farthest-point keypoints;
+//! with no mesh given it runs on the characters bundled in `assets/`), and `render`, PNG images
+//! of meshes and animation clips from several views.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -297,3 +297,74 @@ fn parse_up(s: &str) -> Result<Orientation, String> {
     };
     Orientation::new(up, front).map_err(|e| e.to_string())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn up_axes_parse_to_orthonormal_frames() {
+        for s in ["y", "+Y", "-y", "z", "-z", "x", "-x"] {
+            let o = parse_up(s).unwrap();
+            assert!((o.right().length() - 1.0).abs() < 1e-12, "{s}");
+        }
+        assert_eq!(parse_up("z").unwrap(), Orientation::Z_UP);
+        assert!(parse_up("w").unwrap_err().contains("unknown up axis"));
+    }
+
+    #[test]
+    fn per_mesh_paths_are_distinct() {
+        let all = [
+            PathBuf::from("a/fox.glb"),
+            PathBuf::from("b/fox.obj"),
+            PathBuf::from("man.obj"),
+        ];
+        let out = Path::new("shots/r.png");
+        let paths: Vec<PathBuf> = (0..3)
+            .map(|i| per_mesh_path(out, &all[i], i, &all))
+            .collect();
+        assert_eq!(paths[0], Path::new("shots/r-fox-0.png"));
+        assert_eq!(paths[1], Path::new("shots/r-fox-1.png"));
+        assert_eq!(paths[2], Path::new("shots/r-man.png"));
+    }
+
+    /// Parses `npr render` arguments as the binary does.
+    fn parse(args: &[&str]) -> RenderArgs {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            render: RenderArgs,
+        }
+        <Cli as clap::Parser>::try_parse_from(std::iter::once("render").chain(args.iter().copied()))
+            .unwrap()
+            .render
+    }
+
+    #[test]
+    fn renders_an_obj_and_rejects_a_clip_for_it() {
+        let mesh = crate::assets_dir().join("golden/tetrahedron.obj");
+        let out = std::env::temp_dir().join(format!("npr-render-test-{}.png", std::process::id()));
+        let (mesh, out) = (mesh.to_str().unwrap(), out.to_str().unwrap());
+        let args = parse(&[
+            mesh,
+            "-o",
+            out,
+            "--views",
+            "front,top",
+            "--size",
+            "24",
+            "--up",
+            "-z",
+        ]);
+        assert_eq!(args.views, [View::Front, View::Top]);
+        run(&args).unwrap();
+        let image = npr_render::read_png(out).unwrap();
+        std::fs::remove_file(out).unwrap();
+        // Two 24-pixel panels with the default 4-pixel gaps.
+        assert_eq!((image.width(), image.height()), (4 + 2 * 28, 4 + 28));
+
+        let err = run(&parse(&[mesh, "-o", out, "--clip", "walk"])).unwrap_err();
+        assert!(err.to_string().contains("--clip needs a .glb"), "{err}");
+        assert!(!Path::new(out).exists());
+    }
+}

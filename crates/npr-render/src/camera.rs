@@ -30,21 +30,16 @@ pub enum Projection {
 }
 
 /// Which projection [`Camera::frame`] builds.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub enum Lens {
     /// [`Projection::Orthographic`], fitted to the box.
+    #[default]
     Orthographic,
     /// [`Projection::Perspective`] with this vertical field of view in degrees.
     Perspective {
         /// Vertical field of view in degrees, in `(0, 180)`.
         fov_y_degrees: f64,
     },
-}
-
-impl Default for Lens {
-    fn default() -> Self {
-        Lens::Orthographic
-    }
 }
 
 /// A point projected by a [`Camera`].
@@ -96,7 +91,9 @@ impl Camera {
             )));
         }
         match projection {
-            Projection::Orthographic { half_height } if !(half_height > 0.0) => {
+            Projection::Orthographic { half_height }
+                if half_height.is_nan() || half_height <= 0.0 =>
+            {
                 return Err(invalid(format!(
                     "orthographic half height {half_height} must be positive"
                 )));

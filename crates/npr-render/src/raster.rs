@@ -214,7 +214,7 @@ fn rasterize(triangles: &[Option<ScreenTriangle>], sw: usize, sh: usize) -> Vec<
                 for sy in t.y.0.max(top)..=t.y.1.min(bottom) {
                     let py = sy as f64 + 0.5;
                     let row = &mut chunk[(sy - top) * sw..(sy - top + 1) * sw];
-                    for sx in t.x.0..=t.x.1 {
+                    for (sx, sample) in (t.x.0..).zip(&mut row[t.x.0..=t.x.1]) {
                         let px = sx as f64 + 0.5;
                         // Dividing by the signed area makes all three non-negative inside,
                         // whichever way the face winds on screen.
@@ -225,7 +225,6 @@ fn rasterize(triangles: &[Option<ScreenTriangle>], sw: usize, sh: usize) -> Vec<
                             continue;
                         }
                         let depth = b0 * t.v[0].depth + b1 * t.v[1].depth + b2 * t.v[2].depth;
-                        let sample = &mut row[sx];
                         if depth < sample.depth {
                             *sample = Sample {
                                 depth,
