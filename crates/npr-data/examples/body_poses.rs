@@ -48,7 +48,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             write_obj(out.join(format!("pose-{i:02}.obj")), p)?;
         }
         for (i, p) in identities.iter().enumerate().step_by(5) {
-            write_obj(out.join(format!("identity-{i:02}.obj")), &model.identity(p)?)?;
+            write_obj(
+                out.join(format!("identity-{i:02}.obj")),
+                &model.identity(p)?,
+            )?;
         }
     }
     Ok(())

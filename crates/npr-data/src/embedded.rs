@@ -141,7 +141,9 @@ pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFi
         let set = rounded(&resolution.posed_set(model, &stem, &params, poses)?)?;
         let path = gz_path(dir, &stem);
         set.write_cache_gz(&path)?;
-        let bytes = std::fs::metadata(&path).map_err(DataError::io(&path))?.len();
+        let bytes = std::fs::metadata(&path)
+            .map_err(DataError::io(&path))?
+            .len();
         out.push(WrittenFile { path, bytes });
     }
     Ok(out)

@@ -194,7 +194,7 @@ impl PoseSet {
         self
     }
 
-    /// Cleans the template with [`npr_geom::clean`] and replays the same map on every pose, so
+    /// Cleans the template with [`npr_geom::clean()`] and replays the same map on every pose, so
     /// the cleaned set still shares one face list; returns what was removed.
     pub fn cleaned(&self, options: &CleanOptions) -> Result<(Self, CleanSummary)> {
         let cleaned = clean(&self.template, options)?;

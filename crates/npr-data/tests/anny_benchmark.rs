@@ -6,8 +6,8 @@ use std::sync::OnceLock;
 use npr_data::PoseSet;
 use npr_data::anny::benchmark::{BenchmarkConfig, Resolution, file_path, make_benchmark};
 use npr_data::anny::{
-    AnnyModel, BODY_VERTICES, MacroParams, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE, fetch,
-    mean_distance, read_topology_file,
+    AnnyModel, BODY_VERTICES, MacroParams, PoseSampler, REDUCED_TOPOLOGY, Retopology,
+    TOPOLOGY_SCALE, fetch, mean_distance, read_topology_file,
 };
 use npr_geom::DVec3;
 
@@ -69,13 +69,15 @@ fn reduced_weights_and_identities_follow_the_body() {
         ..MacroParams::default()
     };
     let all = m.identity_positions(&p).unwrap();
-    let full = m.body().with_positions("shaped", all[..BODY_VERTICES].to_vec()).unwrap();
+    let full = m
+        .body()
+        .with_positions("shaped", all[..BODY_VERTICES].to_vec())
+        .unwrap();
     let reduced = r.map_positions(full.positions()).unwrap();
     let d = mean_distance(&full, &reduced).unwrap();
     assert!(d < 1e-9, "{d}");
     // Posed: the reduced pose stays close to the full-resolution pose surface.
-    let poses = BenchmarkConfig::default().test_rotations(m).unwrap();
-    let poses = &poses[..2];
+    let poses = &PoseSampler::main(m.rig(), 5).unwrap().take(2);
     let f = Resolution::Full.posed_set(m, "f", &p, poses).unwrap();
     let red = Resolution::Reduced(Box::new(r.clone()))
         .posed_set(m, "r", &p, poses)
@@ -105,7 +107,10 @@ fn small_benchmark_is_seeded_and_complete() {
     let source = PoseSet::read_cache(file_path(dir.path(), "test-source")).unwrap();
     let t0 = PoseSet::read_cache(file_path(dir.path(), "test-00")).unwrap();
     let t1 = PoseSet::read_cache(file_path(dir.path(), "test-01")).unwrap();
-    assert_eq!((train.len(), source.len(), t0.len(), t1.len()), (3, 2, 2, 2));
+    assert_eq!(
+        (train.len(), source.len(), t0.len(), t1.len()),
+        (3, 2, 2, 2)
+    );
     assert_eq!(train.template().positions(), source.template().positions());
     assert_ne!(train.poses()[0].positions(), source.poses()[0].positions());
     assert_ne!(t0.template().positions(), t1.template().positions());

@@ -46,9 +46,9 @@ fn default_identity_is_base_plus_the_average_race() {
     let mut expected = m.base().positions().to_vec();
     for race in RACES {
         for gender in ["female", "male"] {
-            let path = m
-                .root()
-                .join(format!("mpfb2/targets/macrodetails/{race}-{gender}-young.target.gz"));
+            let path = m.root().join(format!(
+                "mpfb2/targets/macrodetails/{race}-{gender}-young.target.gz"
+            ));
             for (v, d) in read_target(&path).unwrap() {
                 expected[v as usize] += d / 6.0;
             }
@@ -87,8 +87,19 @@ fn height_weight_and_proportions_move_the_body() {
         weight: 1.0,
         ..MacroParams::default()
     };
-    let w = |p: &MacroParams| m.identity(p).unwrap().bounding_box().extent().x;
-    assert!(w(&heavy) > w(&MacroParams::default()));
+    // Weight moves the body outwards: the mean distance to the vertical axis grows.
+    let spread = |p: &MacroParams| {
+        let b = m.identity(p).unwrap();
+        let c = b.bounding_box().center();
+        b.positions()
+            .iter()
+            .map(|q| ((q.x - c.x).powi(2) + (q.z - c.z).powi(2)).sqrt())
+            .sum::<f64>()
+            / b.vertex_count() as f64
+    };
+    let (heavy_r, mid_r) = (spread(&heavy), spread(&MacroParams::default()));
+    eprintln!("mean distance to the vertical axis at weight 0.5 / 1: {mid_r:.3} / {heavy_r:.3} dm");
+    assert!(heavy_r > mid_r);
     let other = MacroParams {
         proportions: 1.0,
         ..MacroParams::default()
@@ -143,6 +154,12 @@ fn pose_statistics_of_plausible_poses() {
     // measures 300 (docs/data.md).
     let set = m.pose_set(&MacroParams::default(), 30, 11).unwrap();
     let regions = Regions::new(m.rig(), m.weights());
+    eprintln!(
+        "{} torso and {} forearm/hand vertices, {} edges",
+        regions.torso.len(),
+        regions.forearm_hand.len(),
+        npr_geom::ops::unique_edges(set.template().faces()).len()
+    );
     let s = pose_statistics(set.template(), set.poses(), &regions).unwrap();
     eprintln!("{s:?}");
     assert_eq!(s.poses_penetrating, 0.0);

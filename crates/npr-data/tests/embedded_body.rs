@@ -19,8 +19,14 @@ fn embedded_body_loads() {
         body.test_source.template().positions()
     );
     // Test identities differ from the default and from each other.
-    assert_ne!(body.tests[0].template().positions(), body.train.template().positions());
-    assert_ne!(body.tests[0].template().positions(), body.tests[1].template().positions());
+    assert_ne!(
+        body.tests[0].template().positions(),
+        body.train.template().positions()
+    );
+    assert_ne!(
+        body.tests[0].template().positions(),
+        body.tests[1].template().positions()
+    );
     // A human-sized body in decimetres (y up).
     let h = body.train.template().bounding_box().extent().y;
     assert!(h > 15.0 && h < 18.0, "{h}");

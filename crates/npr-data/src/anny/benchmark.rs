@@ -221,7 +221,9 @@ pub fn make_benchmark(
 }
 
 fn file_info(path: PathBuf) -> Result<WrittenFile> {
-    let bytes = std::fs::metadata(&path).map_err(DataError::io(&path))?.len();
+    let bytes = std::fs::metadata(&path)
+        .map_err(DataError::io(&path))?
+        .len();
     Ok(WrittenFile { path, bytes })
 }
 

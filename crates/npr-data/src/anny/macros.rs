@@ -193,9 +193,14 @@ mod tests {
         let t = p.target_weights();
         // 2 genders × (3 races + 1 universal).
         assert_eq!(t.len(), 8, "{t:?}");
-        assert!((weight_of(&p, "universal-male-young-averagemuscle-averageweight") - 0.5).abs() < 1e-15);
+        assert!(
+            (weight_of(&p, "universal-male-young-averagemuscle-averageweight") - 0.5).abs() < 1e-15
+        );
         assert!((weight_of(&p, "asian-female-young") - 1.0 / 6.0).abs() < 1e-15);
-        assert!(t.iter().all(|(s, _)| !s.starts_with("height") && !s.starts_with("prop")));
+        assert!(
+            t.iter()
+                .all(|(s, _)| !s.starts_with("height") && !s.starts_with("prop"))
+        );
     }
 
     #[test]
@@ -207,7 +212,7 @@ mod tests {
             weight: 1.0,
             height: 0.2,
             proportions: 0.9,
-            race: [2.0, 0.0, 0.0],
+            race: [1.0, 0.0, 0.0],
         };
         p.validate().unwrap();
         // age 0.75: young 0.5, old 0.5; muscle 0.25: min 0.5, average 0.5; height 0.2 → min 0.6.
@@ -215,7 +220,10 @@ mod tests {
         assert!((u - 0.25).abs() < 1e-15, "{u}");
         let h = weight_of(&p, "height/male-young-averagemuscle-maxweight-minheight");
         assert!((h - 0.25 * 0.6).abs() < 1e-15, "{h}");
-        let q = weight_of(&p, "proportions/male-old-averagemuscle-maxweight-idealproportions");
+        let q = weight_of(
+            &p,
+            "proportions/male-old-averagemuscle-maxweight-idealproportions",
+        );
         assert!((q - 0.25 * 0.8).abs() < 1e-12, "{q}");
         assert!((weight_of(&p, "african-male-old") - 0.5).abs() < 1e-15);
         assert_eq!(weight_of(&p, "asian-male-old"), 0.0);
@@ -233,7 +241,11 @@ mod tests {
             proportions: 1.0,
             ..MacroParams::default()
         };
-        assert!(baby.target_weights().iter().all(|(s, _)| !s.starts_with("prop")));
+        assert!(
+            baby.target_weights()
+                .iter()
+                .all(|(s, _)| !s.starts_with("prop"))
+        );
         assert!(MacroParams { height: 1.5, ..p }.validate().is_err());
     }
 }

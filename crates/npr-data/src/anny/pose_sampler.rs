@@ -103,8 +103,9 @@ impl Joints {
             let f = self.frames[b];
             let r = f * rotations[b] * f.transpose();
             let h = self.heads[b];
-            let local =
-                DAffine3::from_translation(h) * DAffine3::from_mat3(r) * DAffine3::from_translation(-h);
+            let local = DAffine3::from_translation(h)
+                * DAffine3::from_mat3(r)
+                * DAffine3::from_translation(-h);
             global[b] = match bone.parent {
                 Some(p) => global[p] * local,
                 None => local,
@@ -142,7 +143,9 @@ impl AnnyModel {
         let all = self.identity_positions(params)?;
         let joints = Joints::new(self, &all)?;
         let body = &all[..BODY_VERTICES];
-        let rest = self.body().with_positions(format!("{name} rest"), body.to_vec())?;
+        let rest = self
+            .body()
+            .with_positions(format!("{name} rest"), body.to_vec())?;
         let meshes = poses
             .iter()
             .enumerate()
@@ -160,13 +163,18 @@ impl AnnyModel {
         let all = self.identity_positions(&MacroParams::default())?;
         let joints = Joints::new(self, &all)?;
         let body = &all[..BODY_VERTICES];
-        let rest = self.body().with_positions("plausibility check", body.to_vec())?;
+        let rest = self
+            .body()
+            .with_positions("plausibility check", body.to_vec())?;
         let regions = Regions::new(self.rig(), self.weights());
         let mut sampler = PoseSampler::main(self.rig(), seed)?;
         let (mut out, mut rejected) = (Vec::with_capacity(count), 0);
         while out.len() < count {
             let rot = sampler.sample();
-            let posed = rest.with_positions("candidate", joints.pose(self.rig(), body, self.weights(), &rot)?)?;
+            let posed = rest.with_positions(
+                "candidate",
+                joints.pose(self.rig(), body, self.weights(), &rot)?,
+            )?;
             if inside_torso_fraction(&posed, &regions)? > MAX_INSIDE_TORSO {
                 rejected += 1;
             } else {

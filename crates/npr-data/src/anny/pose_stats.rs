@@ -120,11 +120,7 @@ impl Regions {
         let (mut torso, mut forearm_hand) = (Vec::new(), Vec::new());
         let mut axis = vec![Vec::new(); AXIS_BONES.len()];
         for v in 0..weights.vertex_count() {
-            let Some(&(b, _)) = weights
-                .row(v)
-                .iter()
-                .max_by(|a, b| a.1.total_cmp(&b.1))
-            else {
+            let Some(&(b, _)) = weights.row(v).iter().max_by(|a, b| a.1.total_cmp(&b.1)) else {
                 continue;
             };
             let name = bones[b as usize].name.as_str();
@@ -209,7 +205,11 @@ pub fn inside_torso_fraction(posed: &TriMesh, regions: &Regions) -> Result<f64> 
     let p = posed.positions();
     let normals = vertex_normals(posed);
     let torso: Vec<DVec3> = regions.torso.iter().map(|&v| p[v as usize]).collect();
-    let limb: Vec<DVec3> = regions.forearm_hand.iter().map(|&v| p[v as usize]).collect();
+    let limb: Vec<DVec3> = regions
+        .forearm_hand
+        .iter()
+        .map(|&v| p[v as usize])
+        .collect();
     let nearest = KnnIndex::new(&torso)?.query(&limb, 1)?;
     let inside = limb
         .iter()
@@ -250,7 +250,11 @@ pub struct PoseStatistics {
 }
 
 /// Statistics of `poses` (each over `rest`'s face list).
-pub fn pose_statistics(rest: &TriMesh, poses: &[TriMesh], regions: &Regions) -> Result<PoseStatistics> {
+pub fn pose_statistics(
+    rest: &TriMesh,
+    poses: &[TriMesh],
+    regions: &Regions,
+) -> Result<PoseStatistics> {
     let mut s = PoseStatistics {
         poses: poses.len(),
         ..PoseStatistics::default()

@@ -69,7 +69,11 @@ impl Retopology {
             });
         }
         let file = read_obj(&path)?;
-        let positions: Vec<DVec3> = file.positions().iter().map(|&p| p * TOPOLOGY_SCALE).collect();
+        let positions: Vec<DVec3> = file
+            .positions()
+            .iter()
+            .map(|&p| p * TOPOLOGY_SCALE)
+            .collect();
         Self::new(model, file.with_positions(name.to_owned(), positions)?)
     }
 
@@ -137,7 +141,11 @@ impl Retopology {
         if body.len() != self.body_vertices {
             return Err(DataError::InvalidArgument {
                 name: "body",
-                message: format!("{} positions, the body has {}", body.len(), self.body_vertices),
+                message: format!(
+                    "{} positions, the body has {}",
+                    body.len(),
+                    self.body_vertices
+                ),
             });
         }
         Ok(self
@@ -149,6 +157,9 @@ impl Retopology {
             .collect())
     }
 }
+
+/// A closest point on a mesh: face index and barycentric coordinates.
+pub type ClosestPoint = (u32, [f64; 3]);
 
 /// Closest point of `p` on triangle `abc`: barycentric coordinates (Ericson, Real-Time
 /// Collision Detection, 5.1.5).
@@ -189,8 +200,8 @@ pub fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
 }
 
 /// For each query: the closest face of `mesh` with barycentric coordinates, and the distance.
-/// Faces incident to the [`CANDIDATES`] nearest vertices are tested.
-pub fn closest_points(mesh: &TriMesh, queries: &[DVec3]) -> Result<(Vec<(u32, [f64; 3])>, Vec<f64>)> {
+/// Faces incident to the 12 nearest vertices of each query are tested.
+pub fn closest_points(mesh: &TriMesh, queries: &[DVec3]) -> Result<(Vec<ClosestPoint>, Vec<f64>)> {
     let v = mesh.positions();
     let mut incident = vec![Vec::new(); v.len()];
     for (f, t) in mesh.faces().iter().enumerate() {

@@ -230,5 +230,3 @@ impl Joints {
         Ok(Self { heads, frames })
     }
 }
-
-
