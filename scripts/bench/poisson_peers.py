@@ -10,9 +10,12 @@ same matrices:
 - CHOLMOD through scikit-sparse (supernodal, its default AMD/METIS ordering choice), when
   importable.
 
-Protocol (both sides): one warm-up run, then the MINIMUM over REPEATS runs, in milliseconds
-(the machine is shared, so the minimum is the least noisy statistic); solves use random
-right-hand sides with 3 and 24 columns (1 and 8 poses of x, y, z).
+Protocol (both sides): one warm-up run, then the MINIMUM over REPEATS runs, in milliseconds,
+of the wall time and of the CPU time of the calling thread (single-threaded steps; other
+processes on a shared machine inflate wall time but hardly CPU time); ROUNDS alternating rounds
+of Rust and peers, keeping the minimum per figure, so both sides see the same machine load.
+Solves use random right-hand sides with 3 and 24 columns (1 and 8 poses of x, y, z). The
+peers run single-threaded (OPENBLAS_NUM_THREADS=1, OMP_NUM_THREADS=1), like faer's solve.
 
 Setup (once):
     python3 -m venv scripts/bench/.venv
@@ -127,46 +130,85 @@ def peers(name, path, repeats):
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--out", type=Path, default=ROOT / "target" / "poisson-peers")
     parser.add_argument("--skip-rust", action="store_true", help="reuse OUT/rust.json and the .mtx files")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    if not args.skip_rust:
-        exe = ROOT / "target" / "release" / "examples" / "export_system"
-        subprocess.run([str(exe), str(args.out), str(args.repeats)], check=True)
-    rust = json.loads((args.out / "rust.json").read_text())
+    rust, results = {}, {}
+
+    def keep_min(into, new):
+        for name, figures in new.items():
+            if not isinstance(figures, dict):
+                into[name] = figures
+                continue
+            into.setdefault(name, {})
+            for key, value in figures.items():
+                old = into[name].get(key)
+                if isinstance(value, float) and key.endswith("_ms") and old is not None:
+                    into[name][key] = min(old, value)
+                else:
+                    into[name][key] = value
+
+    for _ in range(args.rounds):
+        if not args.skip_rust:
+            exe = ROOT / "target" / "release" / "examples" / "export_system"
+            subprocess.run([str(exe), str(args.out), str(args.repeats)], check=True)
+        keep_min(rust, json.loads((args.out / "rust.json").read_text()))
+        meshes = [k for k in rust if isinstance(rust[k], dict)]
+        keep_min(results, {name: peers(name, args.out / f"{name}.mtx", args.repeats) for name in meshes})
     meshes = [k for k in rust if isinstance(rust[k], dict)]
-    results = {name: peers(name, args.out / f"{name}.mtx", args.repeats) for name in meshes}
 
     print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
           f"scikit-sparse {getattr(sksparse, '__version__', 'n/a') if cholmod else 'unavailable: ' + CHOLMOD_ERROR}, "
           f"BLAS loaded: {blas_libraries()}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
           f"rayon threads {rust['threads']}, min over {args.repeats} runs")
     print()
-    print("| mesh (n) | step | faer | splu (COLAMD) | splu (symmetric) | CHOLMOD | CHOLMOD / faer |")
+    print("CPU time of the calling thread, ms (minimum):")
+    print()
+    print("| mesh (n) | step | faer | CHOLMOD | CHOLMOD / faer | splu (symmetric) | splu (COLAMD) |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
     rows = [
-        ("analyze + factor", "analyze_factor_ms", "splu_factor_ms", "splu_sym_factor_ms", "cholmod_analyze_factor_ms"),
-        ("numeric factor", "factor_ms", None, None, "cholmod_factor_ms"),
-        ("solve, 3 rhs", "solve3_ms", "splu_solve3_ms", "splu_sym_solve3_ms", "cholmod_solve3_ms"),
-        ("solve, 24 rhs", "solve24_ms", "splu_solve24_ms", "splu_sym_solve24_ms", "cholmod_solve24_ms"),
+        ("analyze + factor", "analyze_factor", "cholmod_analyze_factor", "splu_sym_factor", "splu_factor"),
+        ("numeric factor", "factor", "cholmod_factor", None, None),
+        ("solve, 3 rhs", "solve3", "cholmod_solve3", "splu_sym_solve3", "splu_solve3"),
+        ("solve, 24 rhs", "solve24", "cholmod_solve24", "splu_sym_solve24", "splu_solve24"),
     ]
+
+    def table(suffix):
+        for name in meshes:
+            r, p = rust[name], results[name]
+            for label, rk, ck, s1, s2 in rows:
+                faer = r[rk + suffix]
+                cells = [f"{faer:.2f}"]
+                chol = p.get(ck + suffix) if ck else None
+                cells.append(f"{chol:.2f}" if chol is not None else "–")
+                cells.append(f"{chol / faer:.2f}" if chol is not None else "–")
+                for key in (s1, s2):
+                    cells.append(f"{p[key + suffix]:.2f}" if key and key + suffix in p else "–")
+                print(f"| {name} ({r['n']}) | {label} | " + " | ".join(cells) + " |")
+
+    table("_cpu_ms")
+    print()
+    print("Wall time, ms (minimum):")
+    print()
+    print("| mesh (n) | step | faer | CHOLMOD | CHOLMOD / faer | splu (symmetric) | splu (COLAMD) |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
+    table("_ms")
+    print()
+    print("| mesh | factor nnz: faer | CHOLMOD | splu (symmetric, L) |")
+    print("| --- | ---: | ---: | ---: |")
     for name in meshes:
         r, p = rust[name], results[name]
-        for label, rk, s1, s2, ck in rows:
-            cells = [f"{r[rk]:.2f}"]
-            for key in (s1, s2, ck):
-                cells.append(f"{p[key]:.2f}" if key and key in p else "–")
-            ratio = f"{p[ck] / r[rk]:.2f}" if ck in p else "–"
-            print(f"| {name} ({r['n']}) | {label} | " + " | ".join(cells) + f" | {ratio} |")
-        print(f"| {name} ({r['n']}) | factor nnz | {r['factor_nnz']} | – | {p['splu_sym_nnz']} (L) | "
-              f"{p.get('cholmod_factor_nnz', '–')} | – |")
+        print(f"| {name} | {r['factor_nnz']} ({'supernodal' if r['supernodal'] else 'simplicial'}) | "
+              f"{p.get('cholmod_factor_nnz', '–')} | {p['splu_sym_nnz']} |")
     print()
-    print("| mesh | faer pipeline, 1 pose (J → V) | faer pipeline, 8 poses | faer residual | splu residual | CHOLMOD residual |")
+    print("| mesh | faer pipeline J → V, 1 pose: 2 threads / 1 thread (wall) | 8 poses: 2 threads / 1 thread (wall) | faer residual | splu residual | CHOLMOD residual |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for name in meshes:
         r, p = rust[name], results[name]
-        print(f"| {name} | {r['pipeline1_ms']:.2f} | {r['pipeline8_ms']:.2f} | {r['residual']:.1e} | "
+        print(f"| {name} | {r['pipeline1_ms']:.2f} / {r['pipeline1_1thread_ms']:.2f} | "
+              f"{r['pipeline8_ms']:.2f} / {r['pipeline8_1thread_ms']:.2f} | {r['residual']:.1e} | "
               f"{p['splu_sym_residual']:.1e} | {p.get('cholmod_residual', float('nan')):.1e} |")
 
 
