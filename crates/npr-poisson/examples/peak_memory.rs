@@ -1,5 +1,6 @@
-//! Builds the solver of a generated 100k-vertex torus and solves 8 poses, for measuring peak
-//! memory (no dense `#V by #V` matrix is ever formed):
+//! Builds the solver of a generated 100k-vertex torus and solves 8 poses forward and backward in
+//! f32, for measuring peak memory (no dense `#V by #V` matrix is ever formed). The inputs alone
+//! (8 posed meshes, 8 × 200k f32 Jacobians, 8 × 200k f32 Jacobian gradients) are about 130 MB.
 //!
 //! ```text
 //! cargo build --release -p npr-poisson --example peak_memory
@@ -14,6 +15,18 @@ use std::time::Instant;
 use npr_geom::ops::{FaceGradients, FaceJacobians};
 use npr_poisson::{NullSpace, PoissonSolver};
 
+/// Peak resident memory so far (`VmHWM`), as reported by the kernel.
+fn peak() -> String {
+    std::fs::read_to_string("/proc/self/status")
+        .unwrap_or_default()
+        .lines()
+        .find(|l| l.starts_with("VmHWM"))
+        .map_or_else(
+            || "unknown".into(),
+            |l| l.split_whitespace().skip(1).collect::<Vec<_>>().join(" "),
+        )
+}
+
 fn main() {
     let t = Instant::now();
     let template = common::torus(400, 250);
@@ -21,24 +34,33 @@ fn main() {
         .map(|i| common::deform(&template, 0.1 * i as f64))
         .collect();
     let grads = FaceGradients::new(&template).unwrap();
-    let jac: Vec<f32> = FaceJacobians::of_poses(&grads, &poses)
-        .unwrap()
+    // Pose by pose, so that the f64 Jacobians of all poses never exist at once.
+    let jac: Vec<f32> = poses
         .iter()
-        .flat_map(|j| j.to_f32_flat())
+        .flat_map(|p| FaceJacobians::of_pose(&grads, p).unwrap().to_f32_flat())
         .collect();
     drop(grads);
-    eprintln!("mesh and 8 f32 Jacobian fields: {:.2?}", t.elapsed());
+    eprintln!(
+        "mesh and 8 f32 Jacobian fields: {:.2?}, peak RSS {}",
+        t.elapsed(),
+        peak()
+    );
     let t = Instant::now();
     let solver = PoissonSolver::new(&template, NullSpace::PinVertexZero).unwrap();
-    eprintln!("{solver:?}: built in {:.2?}", t.elapsed());
+    eprintln!(
+        "{solver:?}: built in {:.2?}, peak RSS {}",
+        t.elapsed(),
+        peak()
+    );
     let t = Instant::now();
     let v = solver.solve_flat_to_vec(&jac).unwrap();
     let g = solver.adjoint_flat_to_vec(&v).unwrap();
     eprintln!(
-        "8 poses forward + adjoint: {:.2?} ({} vertex values, {} gradient values)",
+        "8 poses forward + adjoint: {:.2?} ({} vertex values, {} gradient values), peak RSS {}",
         t.elapsed(),
         v.len(),
-        g.len()
+        g.len(),
+        peak()
     );
     let worst = poses
         .iter()

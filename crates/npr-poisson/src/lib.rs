@@ -14,6 +14,27 @@
 //!
 //! Jacobians follow npr-geom's layout ([`npr_geom::ops::Jacobian`]): row-major, `J[f][r][c] =
 //! ∂x_r/∂c`, so the Jacobians of a pose taken with the template's gradients solve back to the pose.
+//!
+//! ## Design
+//!
+//! - Null space: [`NullSpace::PinVertexZero`] (default) removes vertex 0 and re-centres on the
+//!   mean; [`NullSpace::SoftPin`] is the reference code's `(LᵀL + λ e₀ e₀ᵀ)` system. Both return
+//!   mean-centred vertices. Measured on the Sumner cat and lion (9 poses each): relative max
+//!   error 2e-13 / 1e-13 pinned against 3e-9 / 1e-8 soft-pinned (`LᵀL` squares the condition
+//!   number), and the soft pin's factor has 4.3× (cat) and 3.0× (lion) the entries (`LᵀL`
+//!   couples two-ring neighbours), so the pin is the default and the soft pin is there to
+//!   reproduce the reference numerics.
+//! - Factorization: f64, AMD ordering, faer's simplicial factor below
+//!   [`SUPERNODAL_FROM_VERTICES`] vertices and its supernodal factor above; the numeric
+//!   factorization and every solve run sequentially (faer's parallel modes are slower at these
+//!   sizes), and batches are split into groups of poses, one per rayon thread.
+//! - Simplicial solves use a row-major kernel (all right-hand sides of a row together, gathers
+//!   only, four partial sums), which solves 12 and 24 columns about 1.7 to 1.9 times faster than
+//!   faer's column-major simplicial solve on the cat and 3 columns as fast.
+//! - No dense `#V by #V` matrix is formed anywhere; `G` is used in its compact per-face form.
+//! - Errors: every input is checked ([`PoissonError`]); a singular template (several components,
+//!   an unreferenced vertex, a zero-area face) is rejected before factorization with the
+//!   component count and a hint to clean the mesh.
 
 mod error;
 mod op;

@@ -20,8 +20,10 @@
 //!   mean
 //!
 //! The adjoint ([`PoissonSolver::adjoint_flat`]) maps a gradient with respect to `V` back to one
-//! with respect to `J` with the same factorization: the solve is a linear map `S` with a
-//! symmetric system matrix, so `∂loss/∂J = M G K⁻¹ (…) ∂loss/∂V`.
+//! with respect to `J` with the same factorization. With `C = I − 11ᵀ/#V` the centring, `R` the
+//! restriction to vertices 1.. and `K = L[1.., 1..]`, the pinned solve is `V = C Rᵀ K⁻¹ R Gᵀ M J`,
+//! so `∂loss/∂J = M G Rᵀ K⁻¹ R C ∂loss/∂V` (K and C are symmetric); the soft pin's
+//! `V = C A⁻¹ L Gᵀ M J` with `A = LᵀL + λ e₀ e₀ᵀ` gives `∂loss/∂J = M G L A⁻¹ C ∂loss/∂V`.
 
 use std::sync::Arc;
 
@@ -707,7 +709,7 @@ fn check_len(len: usize, batch: usize, nv: usize, what: &'static str) -> Result<
 /// Whether every value is finite, as one vectorizable pass.
 fn all_finite(data: &[f64]) -> bool {
     data.par_chunks(1 << 14)
-        .all(|c| c.iter().fold(0.0, |acc, &x| acc + (x - x)) == 0.0)
+        .all(|c| c.iter().fold(true, |ok, x| ok & x.is_finite()))
 }
 
 /// The first non-finite entry of a `#B by #E by dims…` buffer (`dims` the shape of one element:
@@ -838,28 +840,19 @@ impl Block<'_> {
         let rows = x.len() / w;
         // faer's permutation: permuted row p is original row fwd[p]; original row i is permuted
         // row inv[i].
-        // A per-thread buffer: a fresh allocation of this size is mapped, and its page faults
-        // measured about 15% of a 3-column solve on the cat.
+        // A per-thread buffer, reused across calls.
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.clear();
             scratch.resize(rows * W, 0.0);
             let (y, _) = scratch.as_chunks_mut::<W>();
-            // Element loops rather than `copy_from_slice`: a memcpy call per row of 3 values
-            // cost more than the copy.
             for (p, yp) in y.iter_mut().enumerate() {
                 let i = perm.map_or(p, |(fwd, _)| fwd[p]);
-                let src = &x[i * w + c0..i * w + c0 + wb];
-                for c in 0..wb {
-                    yp[c] = src[c];
-                }
+                yp[..wb].copy_from_slice(&x[i * w + c0..i * w + c0 + wb]);
             }
             factor.solve::<W>(y);
             for (i, xi) in x.chunks_exact_mut(w).enumerate() {
                 let p = perm.map_or(i, |(_, inv)| inv[i]);
-                let dst = &mut xi[c0..c0 + wb];
-                for c in 0..wb {
-                    dst[c] = y[p][c];
-                }
+                xi[c0..c0 + wb].copy_from_slice(&y[p][..wb]);
             }
         });
     }

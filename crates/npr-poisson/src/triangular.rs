@@ -10,9 +10,11 @@
 //! Output: `X ← (L Lᵀ)⁻¹ X`.
 //!
 //! faer's own simplicial solve works column by column; with the handful of columns of a Poisson
-//! solve (three per pose) keeping a row's values together lets each factor entry update all of
-//! them with one load of its index and value, which measured faster on the 7k-vertex cat than
-//! both faer's column-major solve and CHOLMOD's.
+//! solve (three per pose, padded to four) keeping a row's values together lets each factor entry
+//! update all of them with one load of its index and value. Both substitutions are gathers (the
+//! forward one reads a row-wise copy of the factor's index), with four partial sums to hide the
+//! latency of the multiply-adds. Measured on the 7k-vertex cat: 3 columns as fast as faer's
+//! column-major simplicial solve, 12 and 24 columns 1.7 to 1.9 times faster.
 
 /// A simplicial factor: faer's CSC arrays (`col_ptr  n + 1`, `values  nnz`, diagonal first in
 /// each column) with the index arrays this kernel reads.

@@ -11,6 +11,11 @@ use npr_poisson::{NullSpace, PoissonSolver};
 /// Relative max error (to the largest bounding-box extent) of every pose solved back, in f64.
 fn solve_back(template: &TriMesh, poses: &[TriMesh], null_space: NullSpace) -> f64 {
     let solver = PoissonSolver::new(template, null_space).unwrap();
+    eprintln!(
+        "{}: {null_space:?}: factor nnz {}",
+        template.name(),
+        solver.factor_nnz()
+    );
     let grads = FaceGradients::new(template).unwrap();
     let jacobians = FaceJacobians::of_poses(&grads, poses).unwrap();
     let solved = solver.solve(&jacobians).unwrap();
