@@ -168,3 +168,24 @@ fn pose_statistics_of_plausible_poses() {
     let rest = pose_statistics(set.template(), &[set.template().clone()], &regions).unwrap();
     assert_eq!((rest.edge_max, rest.inside_max), (0.0, 0.0));
 }
+
+#[test]
+fn identity_rotations_reproduce_the_rest_mesh() {
+    let Some(m) = model() else { return };
+    for params in [MacroParams::default(), IdentitySampler::new(7).sample(0.2)] {
+        let all = m.identity_positions(&params).unwrap();
+        let joints = m.joints(&params).unwrap();
+        let rest = &all[..BODY_VERTICES];
+        let identity = vec![glam::DMat3::IDENTITY; m.rig().bones().len()];
+        let posed = joints.pose(m.rig(), rest, m.weights(), &identity).unwrap();
+        let worst = posed
+            .iter()
+            .zip(rest)
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0f64, f64::max);
+        assert!(
+            worst < 1e-12,
+            "identity rotations moved a vertex by {worst:e}"
+        );
+    }
+}
