@@ -186,7 +186,7 @@ impl NetsConfig {
         if let Some((name, _)) = sizes.iter().find(|(_, v)| *v == 0) {
             return bad(format!("{name} must be positive"));
         }
-        if e.latent_dim % e.heads != 0 {
+        if !e.latent_dim.is_multiple_of(e.heads) {
             return bad(format!(
                 "{} heads do not divide latent_dim {}",
                 e.heads, e.latent_dim

@@ -18,6 +18,10 @@
 //! - [`PoseNets`]: both with one parameter map, seeded initialization and safetensors
 //!   checkpoints with the [`NetsConfig`] beside them as JSON.
 //!
+//! Positional inputs (`p_i − p_j`, `q − z_j`) are divided by the mean neighbour distance of
+//! their [`layers::Neighbourhood`], so the positional MLPs see O(1) offsets at every level and on
+//! every mesh size; without it the Fox overfit barely moved (see `Neighbourhood`).
+//!
 //! Everything runs in f32 on the device of the `VarBuilder`; the `cuda` feature builds candle
 //! with CUDA (index computation stays on the host, only index tensors cross).
 //!

@@ -191,28 +191,45 @@ fn gradients_reach_every_parameter() {
     assert_every_parameter_learns(other);
 }
 
+/// Every parameter (sorted by name) and the latent of a fixed input, flattened.
+fn weights_and_latent(seed: u64, tokens: &Tokens) -> (Vec<(String, Vec<f32>)>, Vec<f32>) {
+    let nets = PoseNets::new(NetsConfig::small(), seed, &Device::Cpu).unwrap();
+    let mut weights: Vec<(String, Vec<f32>)> = nets
+        .varmap()
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(n, v)| (n.clone(), v.flatten_all().unwrap().to_vec1().unwrap()))
+        .collect();
+    weights.sort_by(|a, b| a.0.cmp(&b.0));
+    let latent = nets.extractor().extract(tokens, 0).unwrap();
+    let out = Tensor::cat(
+        &[
+            latent.features().flatten_all().unwrap(),
+            latent.global().clone(),
+        ],
+        0,
+    )
+    .unwrap();
+    (weights, out.to_vec1().unwrap())
+}
+
 #[test]
 fn same_seed_same_weights_and_outputs() {
-    let config = NetsConfig::small();
-    let (tokens, queries) = tokens_for(TokenKind::Faces);
-    let run = |seed| {
-        let nets = PoseNets::new(config, seed, &Device::Cpu).unwrap();
-        let latent = nets.extractor().extract(&tokens, 0).unwrap();
-        (
-            latent
-                .features()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap(),
-            nets.applier().forward(&latent, &queries).unwrap(),
-        )
-    };
-    let (a, _) = run(11);
-    let (b, _) = run(11);
-    let (c, _) = run(12);
-    assert_eq!(a, b);
-    assert_ne!(a, c);
+    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (wa, za) = weights_and_latent(11, &tokens);
+    let (wb, zb) = weights_and_latent(11, &tokens);
+    let (wc, zc) = weights_and_latent(12, &tokens);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert!(
+        wa.iter()
+            .zip(&wb)
+            .all(|(a, b)| a.0 == b.0 && bits(&a.1) == bits(&b.1))
+    );
+    assert_eq!(bits(&za), bits(&zb));
+    assert_ne!(wa, wc);
+    assert_ne!(za, zc);
 }
 
 #[test]
@@ -281,4 +298,24 @@ fn checkpoint_mismatch_is_reported() {
         }
         other => panic!("expected a mismatch, got {other:?}"),
     }
+}
+
+#[test]
+fn fused_neighbour_softmax_matches_candle() {
+    let x = Var::from_tensor(&Tensor::randn(0f32, 3.0, (37, 8, 5), &Device::Cpu).unwrap()).unwrap();
+    let weights = Tensor::randn(0f32, 1.0, (37, 8, 5), &Device::Cpu).unwrap();
+    let fused = npr_nets::layers::neighbour_softmax(&x).unwrap();
+    let reference = candle_nn::ops::softmax(&x, 1).unwrap();
+    assert!(max_diff(&fused, &reference) < 1e-6);
+    let grad = |y: Tensor| {
+        let g = y
+            .mul(&weights)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        g.get(&x).unwrap().clone()
+    };
+    assert!(max_diff(&grad(fused), &grad(reference)) < 1e-6);
 }

@@ -2,6 +2,7 @@
 
 mod common;
 
+use std::sync::Mutex;
 use std::time::Instant;
 
 use candle_core::{Device, Tensor};
@@ -12,9 +13,13 @@ use npr_poisson::{NullSpace, PoissonSolver};
 
 use common::{centred, fox_frame, mse, vertices_tensor};
 
+/// The two overfits each use both cores; run side by side they take three times as long.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
 /// Trains for `steps` Adam steps; returns (initial error, final error, seconds per step), the
 /// error being the mean squared per-coordinate vertex error.
 fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (template, pose) = fox_frame();
     let nets = PoseNets::new(config, 42, &Device::Cpu).unwrap();
     let jacobian = config.extractor.tokens == npr_nets::TokenKind::Faces;
@@ -77,12 +82,12 @@ fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
 
 #[test]
 fn overfits_one_fox_frame_vertex_variant() {
-    let (before, after, _) = overfit(NetsConfig::small().vertex_variant(), 300, 3e-3);
+    let (before, after, _) = overfit(NetsConfig::small().vertex_variant(), 200, 1e-3);
     assert!(before / after >= 50.0, "error {before} -> {after}");
 }
 
 #[test]
 fn overfits_one_fox_frame_jacobian_variant() {
-    let (before, after, _) = overfit(NetsConfig::small(), 300, 3e-3);
+    let (before, after, _) = overfit(NetsConfig::small(), 300, 1e-3);
     assert!(before / after >= 50.0, "error {before} -> {after}");
 }

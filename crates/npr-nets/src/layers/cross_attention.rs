@@ -74,7 +74,7 @@ impl CrossAttention {
         let logits = self
             .gamma
             .forward(&delta.sub(&keys)?.broadcast_add(&query)?)?;
-        let w = candle_nn::ops::softmax(&logits, 1)?;
+        let w = super::neighbour_softmax(&logits)?;
         w.mul(&values.add(&delta)?)?.sum(1)
     }
 }

@@ -48,7 +48,7 @@ pub struct FullAttention {
 impl FullAttention {
     /// A block with the given sizes.
     pub fn new(cfg: FullAttentionConfig, vb: VarBuilder) -> Result<Self> {
-        if cfg.heads == 0 || cfg.dim % cfg.heads != 0 {
+        if cfg.heads == 0 || !cfg.dim.is_multiple_of(cfg.heads) {
             candle_core::bail!("{} heads do not divide {} channels", cfg.heads, cfg.dim);
         }
         Ok(Self {

@@ -13,6 +13,7 @@ mod full_attention;
 mod mlp;
 mod norm;
 mod point_attention;
+mod softmax;
 mod transition_down;
 
 pub use cross_attention::{CrossAttention, CrossAttentionInput};
@@ -21,24 +22,36 @@ pub use full_attention::{FullAttention, FullAttentionConfig};
 pub use mlp::{Mlp, ResidualMlp};
 pub use norm::{Norm, NormKind};
 pub use point_attention::VectorAttention;
+pub use softmax::neighbour_softmax;
 pub use transition_down::{Pooling, TransitionDown};
 
 use candle_core::{Device, Result, Tensor};
 
 /// `k` neighbours of each of `#Q` query points, as a flat `#Q·k` u32 index tensor for
 /// `index_select`; row `q` lists its neighbours nearest first.
+///
+/// It also carries the length scale of its offsets (the mean non-zero neighbour distance):
+/// [`Neighbourhood::offsets`] are divided by it so positional MLPs see O(1) inputs at every
+/// level. Unscaled, offsets in a unit cube are a few hundredths, the positional MLPs' biases
+/// drown them and training barely moves (measured: the Fox overfit stalled at a 1.5× error
+/// reduction after 200 steps).
 #[derive(Clone, Debug)]
 pub struct Neighbourhood {
     indices: Tensor,
     host: Vec<u32>,
     queries: usize,
     k: usize,
+    scale: f64,
 }
 
 impl Neighbourhood {
-    /// Wraps `#Q·k` indices (row-major) computed outside autograd.
-    pub fn new(indices: &[u32], k: usize, device: &Device) -> Result<Self> {
-        if k == 0 || indices.len() % k != 0 {
+    /// Wraps `#Q·k` indices (row-major) computed outside autograd, with offsets divided by
+    /// `scale` (positive).
+    pub fn new(indices: &[u32], k: usize, scale: f64, device: &Device) -> Result<Self> {
+        if !(scale.is_finite() && scale > 0.0) {
+            candle_core::bail!("a neighbourhood's length scale must be positive, got {scale}");
+        }
+        if k == 0 || !indices.len().is_multiple_of(k) {
             candle_core::bail!(
                 "a neighbourhood needs k ≥ 1 and a multiple of k indices, got k = {k} and {} indices",
                 indices.len()
@@ -49,12 +62,19 @@ impl Neighbourhood {
             host: indices.to_vec(),
             queries: indices.len() / k,
             k,
+            scale,
         })
     }
 
-    /// From npr-geom's k-nearest-neighbour result.
+    /// From npr-geom's k-nearest-neighbour result, scaled by its mean non-zero distance.
     pub fn from_knn(n: &npr_geom::sampling::Neighbours, device: &Device) -> Result<Self> {
-        Self::new(&n.indices, n.k, device)
+        let (sum, count) = n
+            .distances
+            .iter()
+            .filter(|&&d| d > 0.0)
+            .fold((0.0, 0usize), |(s, c), &d| (s + d, c + 1));
+        let scale = if count == 0 { 1.0 } else { sum / count as f64 };
+        Self::new(&n.indices, n.k, scale, device)
     }
 
     /// Number of query points `#Q`.
@@ -79,7 +99,7 @@ impl Neighbourhood {
             .chunks(self.k)
             .flat_map(|row| row.iter().copied().chain([extra]))
             .collect();
-        Self::new(&rows, self.k + 1, self.indices.device())
+        Self::new(&rows, self.k + 1, self.scale, self.indices.device())
     }
 
     /// Gathers rows: `x  #P by C` → `#Q by k by C`.
@@ -89,10 +109,17 @@ impl Neighbourhood {
             .reshape((self.queries, self.k, c))
     }
 
-    /// Offsets from each query to its neighbours: `P  #P by 3`, `Q  #Q by 3` → `#Q by k by 3`
-    /// holding `p_j − q_i`.
+    /// Scaled offsets from each query to its neighbours: `P  #P by 3`, `Q  #Q by 3` →
+    /// `#Q by k by 3` holding `(p_j − q_i) / scale`.
     pub fn offsets(&self, points: &Tensor, queries: &Tensor) -> Result<Tensor> {
-        self.gather(points)?.broadcast_sub(&queries.unsqueeze(1)?)
+        self.gather(points)?
+            .broadcast_sub(&queries.unsqueeze(1)?)?
+            .affine(1.0 / self.scale, 0.0)
+    }
+
+    /// The length scale offsets are divided by.
+    pub fn scale(&self) -> f64 {
+        self.scale
     }
 }
 

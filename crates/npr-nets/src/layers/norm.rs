@@ -13,6 +13,21 @@ use super::{broadcast_rows, on_rows};
 /// [`NormKind::Layer`] (the default) normalizes each point over its channels instead: it does not
 /// couple points, so a point's output does not depend on which other points were sampled, and it
 /// stays defined for the tiny sets of the last levels.
+///
+/// Measured on the Fox overfit (`tests/overfit.rs`, small configuration, Adam 1e-3, seed 42,
+/// mean squared per-coordinate vertex error on the unit cube, starting at 9.9e-4 / 9.6e-4):
+///
+/// | variant, steps     | `Layer`          | `Instance`       |
+/// |--------------------|------------------|------------------|
+/// | vertex, 200        | 1.28e-5 (77×)    | 2.94e-6 (336×)   |
+/// | Jacobian, 300      | 1.32e-5 (73×)    | 1.33e-5 (73×)    |
+///
+/// (Both columns with candle's composite softmax; with the fused [`super::neighbour_softmax`]
+/// round-off moves the `Layer` results to 9.93e-6 (99×) and 1.29e-5 (75×).)
+///
+/// Instance statistics converge faster early on (Jacobian, 25 steps: 1.4e-4 against 7.0e-4) and
+/// further on the vertex variant; one pose says nothing about generalization across poses, so
+/// the default stays `Layer` until a multi-pose run decides.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NormKind {
     /// LayerNorm: per point, over its channels.

@@ -52,7 +52,7 @@ impl VectorAttention {
         let logits = self
             .gamma
             .forward(&k.broadcast_sub(&q)?.neg()?.add(&delta)?)?;
-        let w = candle_nn::ops::softmax(&logits, 1)?;
+        let w = super::neighbour_softmax(&logits)?;
         let agg = w.mul(&v.add(&delta)?)?.sum(1)?;
         self.norm.forward(&(x + self.out.forward(&agg)?)?)
     }

@@ -61,7 +61,7 @@ impl TransitionDown {
         let f = self.norm.forward(&self.proj.forward(&grouped)?)?.relu()?;
         match &self.score {
             Some(score) => {
-                let w = candle_nn::ops::softmax(&score.forward(&f)?, 1)?;
+                let w = super::neighbour_softmax(&score.forward(&f)?)?;
                 w.mul(&f)?.sum(1)
             }
             None => f.max(1),
