@@ -41,14 +41,7 @@ fn flat_jacobians(template: &TriMesh, poses: &[TriMesh]) -> Vec<f64> {
     FaceJacobians::of_poses(&grads, poses)
         .unwrap()
         .iter()
-        .flat_map(|j| {
-            j.per_face()
-                .iter()
-                .flatten()
-                .flatten()
-                .copied()
-                .collect::<Vec<_>>()
-        })
+        .flat_map(|j| j.as_flat().iter().copied())
         .collect()
 }
 

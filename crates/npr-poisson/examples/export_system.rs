@@ -159,14 +159,7 @@ fn measure(
     let jac: Vec<f64> = FaceJacobians::of_poses(&grads, &poses[..8])
         .unwrap()
         .iter()
-        .flat_map(|j| {
-            j.per_face()
-                .iter()
-                .flatten()
-                .flatten()
-                .copied()
-                .collect::<Vec<_>>()
-        })
+        .flat_map(|j| j.as_flat().iter().copied())
         .collect();
     let per_pose = 9 * template.face_count();
     let mut out = vec![0.0; 8 * 3 * template.vertex_count()];

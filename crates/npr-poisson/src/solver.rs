@@ -313,7 +313,7 @@ impl PoissonSolver {
         }
         let flat: Vec<f64> = jacobians
             .iter()
-            .flat_map(|j| j.per_face().iter().flatten().flatten().copied())
+            .flat_map(|j| j.as_flat().iter().copied())
             .collect();
         let mut out = vec![0.0; jacobians.len() * self.vertex_count() * 3];
         self.solve_flat(&flat, &mut out)?;

@@ -15,14 +15,7 @@ fn jacobian_tensor(template: &TriMesh, poses: &[TriMesh], dtype: DType) -> Tenso
     let flat: Vec<f64> = FaceJacobians::of_poses(&grads, poses)
         .unwrap()
         .iter()
-        .flat_map(|j| {
-            j.per_face()
-                .iter()
-                .flatten()
-                .flatten()
-                .copied()
-                .collect::<Vec<_>>()
-        })
+        .flat_map(|j| j.as_flat().iter().copied())
         .collect();
     Tensor::from_vec(
         flat,

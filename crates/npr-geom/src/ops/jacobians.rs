@@ -85,6 +85,11 @@ impl FaceJacobians {
         self.per_face.len()
     }
 
+    /// The Jacobians as `#F · 9` values, face-major, each row-major (no copy).
+    pub fn as_flat(&self) -> &[f64] {
+        self.per_face.as_flattened().as_flattened()
+    }
+
     /// The Jacobians flattened to `#F · 9` values, face-major, each row-major, as f32 for networks.
     pub fn to_f32_flat(&self) -> Vec<f32> {
         self.per_face
