@@ -6,27 +6,13 @@ use std::sync::OnceLock;
 use npr_data::PoseSet;
 use npr_data::anny::benchmark::{BenchmarkConfig, Resolution, file_path, make_benchmark};
 use npr_data::anny::{
-    AnnyModel, BODY_VERTICES, MacroParams, PoseSampler, REDUCED_TOPOLOGY, Retopology,
-    TOPOLOGY_SCALE, fetch, mean_distance, read_topology_file,
+    BODY_VERTICES, MacroParams, PoseSampler, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE,
+    mean_distance, read_topology_file,
 };
 use npr_geom::DVec3;
 
-fn model() -> Option<&'static AnnyModel> {
-    static MODEL: OnceLock<Option<AnnyModel>> = OnceLock::new();
-    MODEL
-        .get_or_init(|| {
-            let dir = fetch::default_dir();
-            if !fetch::is_fetched(&dir) {
-                eprintln!(
-                    "skipping: anny assets absent in {} (run `cargo xtask fetch-data`)",
-                    dir.display()
-                );
-                return None;
-            }
-            Some(AnnyModel::load(fetch::data_root(&dir)).unwrap())
-        })
-        .as_ref()
-}
+mod common;
+use common::model;
 
 fn retopology() -> Option<&'static Retopology> {
     static R: OnceLock<Option<Retopology>> = OnceLock::new();

@@ -1,28 +1,10 @@
 //! The anny body model; skips unless `cargo xtask fetch-data` has unpacked it in target/anny/.
 
-use std::sync::OnceLock;
-
 use npr_data::anny::pose_stats::{Regions, pose_statistics};
-use npr_data::anny::{
-    AnnyModel, BODY_VERTICES, IdentitySampler, MacroParams, RACES, fetch, read_target,
-};
+use npr_data::anny::{BODY_VERTICES, IdentitySampler, MacroParams, RACES, read_target};
 
-fn model() -> Option<&'static AnnyModel> {
-    static MODEL: OnceLock<Option<AnnyModel>> = OnceLock::new();
-    MODEL
-        .get_or_init(|| {
-            let dir = fetch::default_dir();
-            if !fetch::is_fetched(&dir) {
-                eprintln!(
-                    "skipping: anny assets absent in {} (run `cargo xtask fetch-data`)",
-                    dir.display()
-                );
-                return None;
-            }
-            Some(AnnyModel::load(fetch::data_root(&dir)).unwrap())
-        })
-        .as_ref()
-}
+mod common;
+use common::model;
 
 #[test]
 fn body_mesh_and_weights() {
