@@ -181,42 +181,26 @@ impl fmt::Display for ValidationReport {
             b.max.z,
             b.diagonal()
         )?;
-        let line = |f: &mut fmt::Formatter<'_>, what: &str, n: usize, example: String| {
-            if n == 0 {
-                writeln!(f, "  {what}: none")
-            } else {
-                writeln!(f, "  {what}: {n} (first: {example})")
-            }
-        };
-        line(
+        defect_line(
             f,
-            "zero-area faces",
-            self.zero_area_faces.len(),
-            format!("{:?}", self.zero_area_faces.first()),
+            "zero-area faces (face, vertices, double area)",
+            &self.zero_area_faces,
         )?;
-        line(
+        defect_line(f, "unreferenced vertices", &self.unreferenced_vertices)?;
+        defect_line(
             f,
-            "unreferenced vertices",
-            self.unreferenced_vertices.len(),
-            format!("vertex {:?}", self.unreferenced_vertices.first()),
+            "duplicate vertices (vertex, first)",
+            &self.duplicate_vertices,
         )?;
-        line(
+        defect_line(
             f,
-            "duplicate vertices",
-            self.duplicate_vertices.len(),
-            format!("{:?}", self.duplicate_vertices.first()),
+            "non-manifold edges (edge, faces)",
+            &self.non_manifold_edges,
         )?;
-        line(
+        defect_line(
             f,
-            "non-manifold edges",
-            self.non_manifold_edges.len(),
-            format!("{:?}", self.non_manifold_edges.first()),
-        )?;
-        line(
-            f,
-            "non-manifold vertices",
-            self.non_manifold_vertices.len(),
-            format!("{:?}", self.non_manifold_vertices.first()),
+            "non-manifold vertices (vertex, fans)",
+            &self.non_manifold_vertices,
         )?;
         writeln!(
             f,
@@ -234,6 +218,14 @@ impl fmt::Display for ValidationReport {
                 .map(Vec::len)
                 .collect::<Vec<_>>()
         )
+    }
+}
+
+/// One report line: the number of `items` and the first of them.
+fn defect_line<T: fmt::Debug>(f: &mut fmt::Formatter<'_>, what: &str, items: &[T]) -> fmt::Result {
+    match items.first() {
+        None => writeln!(f, "  {what}: none"),
+        Some(first) => writeln!(f, "  {what}: {} (first: {first:?})", items.len()),
     }
 }
 
