@@ -154,21 +154,8 @@ fn gradients_flow_through_var_in_f32_and_accumulate() {
         .unwrap()
         .affine(10.0, 0.0)
         .unwrap();
-    let diff = (g - &expect)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
-    let scale = expect
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
+    let diff = max_abs::<f32>(&(g - &expect).unwrap());
+    let scale = max_abs::<f32>(&expect);
     assert!(diff <= 1e-5 * scale, "{diff} vs {scale}");
 }
 
@@ -192,14 +179,7 @@ fn unbatched_and_strided_inputs_are_accepted() {
     assert!(!strided.is_contiguous());
     let from_strided = solver.solve_tensor(&strided).unwrap();
     for t in [&single.unsqueeze(0).unwrap(), &from_strided] {
-        let d = (t - &batched)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f64>()
-            .unwrap();
+        let d = max_abs::<f64>(&(t - &batched).unwrap());
         assert!(d < 1e-14);
     }
     assert!(max_error_up_to_translation(pose.positions(), &to_points(&single)) < 1e-12);
@@ -269,11 +249,16 @@ fn gradients_flow_across_a_device_hop() {
             .to_device(&Device::Cpu)
             .unwrap()
     };
-    let diff = (grad_on(&device) - grad_on(&Device::Cpu))
-        .unwrap()
-        .abs()
+    let diff = max_abs::<f32>(&(grad_on(&device) - grad_on(&Device::Cpu)).unwrap());
+    assert!(diff < 1e-5);
+}
+
+/// `max |t|` over every element, as a scalar of `T` (the tensor's dtype).
+fn max_abs<T: candle_core::WithDType>(t: &Tensor) -> T {
+    t.abs()
         .unwrap()
         .max_all()
-        .unwrap();
-    assert!(diff.to_scalar::<f32>().unwrap() < 1e-5);
+        .unwrap()
+        .to_scalar::<T>()
+        .unwrap()
 }
