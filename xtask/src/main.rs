@@ -8,6 +8,9 @@ use npr_geom::io::gltf::GltfAsset;
 use npr_geom::io::obj::write_obj;
 use npr_geom::{CleanOptions, clean};
 
+mod pictures;
+mod train;
+
 /// npr's project tasks.
 #[derive(Parser, Debug)]
 #[command(name = "cargo xtask")]
@@ -42,6 +45,11 @@ enum Task {
         #[arg(long)]
         assets: bool,
     },
+    /// Train one identity's pose model (g and h jointly, Adam) with held-out evaluation, a
+    /// progress bar, a JSON-lines log and resumable checkpoints. With no arguments: the small
+    /// Jacobian model on the embedded body in assets/body (about 10 minutes on a 2-core CPU),
+    /// printing the PMD it reaches on held-out poses and two other identities.
+    TrainIdentity(train::TrainArgs),
 }
 
 /// (file stem, major, minor) of the benchmark tori; must match `mesh()` in the npr-geom bench.
@@ -61,6 +69,7 @@ fn main() -> Result<()> {
             reduced,
             assets,
         } => make_body_benchmark(out, reduced, assets),
+        Task::TrainIdentity(args) => train::train_identity(&args).map(|_| ()),
     }
 }
 

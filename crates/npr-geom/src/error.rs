@@ -198,6 +198,17 @@ pub enum GeomError {
         /// What is wrong and how to fix it.
         message: String,
     },
+    /// A motion sequence that cannot be written as glTF (an unknown file extension, a value
+    /// outside f32, a file beyond the GLB size limit).
+    #[error("cannot write {destination}: {element}: {message}")]
+    GltfExport {
+        /// The file being written, or `GLB bytes` / `glTF JSON` for the in-memory encoders.
+        destination: String,
+        /// What cannot be written, for example ``frame 3 (`walk.obj`) vertex 17``.
+        element: String,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
     /// An argument outside its valid range.
     #[error("invalid argument {name}: {message}")]
     InvalidArgument {

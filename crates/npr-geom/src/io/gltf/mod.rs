@@ -12,10 +12,18 @@
 //! accessors, accessors without a bufferView, required extensions other than material, texture,
 //! light and quantization ones (mesh compression, instancing). Morph targets and their weight
 //! channels are ignored.
+//!
+//! Writing: [`write_morph_animation`] exports a motion sequence (a base mesh and frames sharing
+//! its face list) as morph targets animated by a `weights` channel.
 
 mod accessor;
 mod animation;
+mod export;
 mod skin;
+
+pub use self::export::{
+    MorphExportOptions, morph_animation_glb, morph_animation_gltf, write_morph_animation,
+};
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,41 @@
+//! Errors of npr-eval.
+
+/// Why two meshes cannot be compared.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The prediction and the reference have different vertex counts.
+    #[error(
+        "{predicted} has {predicted_vertices} vertices but its reference {reference} has \
+         {reference_vertices}; compare a transferred pose with the same identity's ground truth \
+         (same template, same vertex order)"
+    )]
+    VertexCount {
+        /// Name of the prediction.
+        predicted: String,
+        /// Its vertex count.
+        predicted_vertices: usize,
+        /// Name of the reference.
+        reference: String,
+        /// Its vertex count.
+        reference_vertices: usize,
+    },
+    /// A mesh with no vertices.
+    #[error("{0} has no vertices; there is nothing to compare")]
+    Empty(String),
+    /// A coordinate that is NaN or infinite.
+    #[error(
+        "{mesh}: vertex {vertex} has non-finite coordinates {value:?}; the prediction diverged \
+         or the file is corrupt"
+    )]
+    NonFinite {
+        /// Name of the mesh.
+        mesh: String,
+        /// The vertex index.
+        vertex: usize,
+        /// Its coordinates.
+        value: [f64; 3],
+    },
+}
+
+/// Result of npr-eval.
+pub type Result<T> = std::result::Result<T, EvalError>;

@@ -1,0 +1,21 @@
+//! # npr-eval
+//!
+//! How close a transferred or generated pose is to its reference.
+//!
+//! - [`pmd`]: the pose mismatch distance as the peer code computes it — both meshes centred on
+//!   their own bounding-box centres, then the mean over all vertices and all three coordinates of
+//!   the squared difference (a mean squared per-coordinate error, one third of the mean squared
+//!   vertex distance). Unit: squared length units of the meshes compared; the paper reports it
+//!   ×10⁻³ on unit-cube meshes, so compare in the target's unit-cube frame.
+//! - [`VertexErrors`]: PMD plus the mean and maximum vertex distance after the same centring,
+//!   and [`ErrorSummary`] to aggregate them over many meshes.
+//!
+//! Depends only on npr-geom (and, later, rendering for image metrics).
+
+mod error;
+mod pmd;
+mod summary;
+
+pub use error::{EvalError, Result};
+pub use pmd::{VertexErrors, bbox_centred, pmd};
+pub use summary::ErrorSummary;

@@ -1,0 +1,189 @@
+//! Evaluation of a model on held-out source poses and on target identities with references.
+
+use npr_data::PoseSet;
+use npr_eval::{ErrorSummary, VertexErrors};
+use npr_geom::TriMesh;
+use serde::{Deserialize, Serialize};
+
+use crate::{PipelineError, PoseModel, PreparedMesh, Result, TargetTemplate};
+
+/// One target identity with its reference poses, normalized by the target template's transform.
+#[derive(Clone, Debug)]
+pub struct EvalTarget {
+    target: TargetTemplate,
+    references: Vec<TriMesh>,
+}
+
+impl EvalTarget {
+    /// The prepared target.
+    pub fn target(&self) -> &TargetTemplate {
+        &self.target
+    }
+
+    /// The reference poses (normalized target frame), aligned with the eval set's source poses.
+    pub fn references(&self) -> &[TriMesh] {
+        &self.references
+    }
+}
+
+/// Source poses to transfer and, for each target, the same poses on the target as references.
+///
+/// Every mesh is compared in its own identity's unit-cube frame (the frame of the paper's
+/// numbers); the source poses also measure reconstruction (decoding on the source template).
+#[derive(Clone, Debug)]
+pub struct EvalSet {
+    source_poses: Vec<TriMesh>,
+    targets: Vec<EvalTarget>,
+}
+
+impl EvalSet {
+    /// Prepares `source` (poses of the model's source template) and `targets` (each a target
+    /// template with the same poses as references, pose-wise aligned with `source`), restricted
+    /// to the pose indices `poses` (all when `None`).
+    pub fn new(
+        model: &PoseModel,
+        source: &PoseSet,
+        targets: &[PoseSet],
+        poses: Option<&[usize]>,
+    ) -> Result<Self> {
+        let all: Vec<usize> = (0..source.len()).collect();
+        let poses = poses.unwrap_or(&all);
+        let source_prepared = model.source().prepared();
+        let source_poses = pick(source, poses)?
+            .into_iter()
+            .map(|p| source_prepared.prepare_pose(p))
+            .collect::<Result<_>>()?;
+        let targets = targets
+            .iter()
+            .map(|set| {
+                if set.len() != source.len() {
+                    return Err(PipelineError::InvalidArgument {
+                        name: "evaluation targets",
+                        message: format!(
+                            "{} has {} reference poses but the source set {} has {}; references \
+                             must be the source poses on the target, in the same order",
+                            set.name(),
+                            set.len(),
+                            source.name(),
+                            source.len()
+                        ),
+                    });
+                }
+                let mut template = set.template().clone();
+                template.set_name(set.name());
+                let prepared = PreparedMesh::new(&template)?;
+                let references = pick(set, poses)?
+                    .into_iter()
+                    .map(|p| prepared.prepare_pose(p))
+                    .collect::<Result<_>>()?;
+                Ok(EvalTarget {
+                    target: TargetTemplate::from_prepared(prepared, model.variant())?,
+                    references,
+                })
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self {
+            source_poses,
+            targets,
+        })
+    }
+
+    /// The prepared source poses.
+    pub fn source_poses(&self) -> &[TriMesh] {
+        &self.source_poses
+    }
+
+    /// The targets.
+    pub fn targets(&self) -> &[EvalTarget] {
+        &self.targets
+    }
+
+    /// Transfers every source pose to every target (and back onto the source) and compares with
+    /// the references. `on_pose` is called after each source pose (for progress).
+    pub fn evaluate(&self, model: &PoseModel, mut on_pose: impl FnMut()) -> Result<EvalReport> {
+        let mut reconstruction = ErrorSummary::default();
+        let mut targets: Vec<TargetReport> = self
+            .targets
+            .iter()
+            .map(|t| TargetReport {
+                name: t.target.name().into(),
+                transfer: ErrorSummary::default(),
+                no_transfer: ErrorSummary::default(),
+            })
+            .collect();
+        for (i, pose) in self.source_poses.iter().enumerate() {
+            let latent = model.extract_prepared(pose)?;
+            let rebuilt = model.decode(&latent, model.source())?;
+            reconstruction.push(&VertexErrors::between(&rebuilt, pose)?);
+            for (t, report) in self.targets.iter().zip(&mut targets) {
+                let reference = &t.references[i];
+                let predicted = model.decode(&latent, &t.target)?;
+                report
+                    .transfer
+                    .push(&VertexErrors::between(&predicted, reference)?);
+                report.no_transfer.push(&VertexErrors::between(
+                    t.target.prepared().mesh(),
+                    reference,
+                )?);
+            }
+            on_pose();
+        }
+        Ok(EvalReport {
+            reconstruction,
+            targets,
+        })
+    }
+}
+
+/// The poses of `set` at `indices`, naming the set when one is missing.
+fn pick<'a>(set: &'a PoseSet, indices: &[usize]) -> Result<Vec<&'a TriMesh>> {
+    indices
+        .iter()
+        .map(|&i| {
+            set.pose(i).ok_or_else(|| PipelineError::InvalidArgument {
+                name: "evaluation poses",
+                message: format!("pose {i} does not exist in {} ({} poses)", set.name(), set.len()),
+            })
+        })
+        .collect()
+}
+
+/// Errors of one target identity.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetReport {
+    /// The target's name.
+    pub name: String,
+    /// The transferred poses against the references.
+    pub transfer: ErrorSummary,
+    /// The target template at rest against the references (the floor any transfer must beat).
+    pub no_transfer: ErrorSummary,
+}
+
+/// Errors of a model on an [`EvalSet`] (unit-cube frames; PMD in squared unit-cube lengths).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// Source poses decoded on the source template.
+    pub reconstruction: ErrorSummary,
+    /// Per target.
+    pub targets: Vec<TargetReport>,
+}
+
+impl EvalReport {
+    /// All targets' transfer errors together.
+    pub fn transfer(&self) -> ErrorSummary {
+        self.fold(|t| &t.transfer)
+    }
+
+    /// All targets' no-transfer errors together.
+    pub fn no_transfer(&self) -> ErrorSummary {
+        self.fold(|t| &t.no_transfer)
+    }
+
+    fn fold(&self, f: impl Fn(&TargetReport) -> &ErrorSummary) -> ErrorSummary {
+        let mut s = ErrorSummary::default();
+        for t in &self.targets {
+            s.merge(f(t));
+        }
+        s
+    }
+}

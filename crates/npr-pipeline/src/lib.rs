@@ -1,0 +1,38 @@
+//! # npr-pipeline
+//!
+//! The crates tied into what a user runs:
+//!
+//! - [`PreparedMesh`]: a template cleaned and normalized to the unit cube, with the way back to
+//!   its own frame; [`TargetTemplate`]: a target prepared for one [`Variant`] (applier queries,
+//!   prefactorized Poisson solver).
+//! - [`PoseModel`]: trained networks with their source template; extracts pose latents from
+//!   source poses and decodes them on any target; saved as a model folder.
+//! - [`Trainer`]: per-identity training (Eq. 2 / Eq. 4 losses, Adam with a cosine schedule,
+//!   seeded pose order), held-out evaluation, a JSON-lines log and atomic checkpoints from
+//!   which a killed run resumes with exactly the result of an uninterrupted one.
+//! - [`EvalSet`]: PMD of reconstructions and transfers against references, next to the
+//!   no-transfer floor.
+
+mod adam;
+mod atomic;
+mod error;
+mod eval;
+mod inputs;
+mod model;
+mod prepared;
+mod target;
+mod train;
+mod variant;
+
+pub use adam::{Adam, AdamConfig};
+pub use atomic::{recover_dir, write_dir_atomically};
+pub use error::{PipelineError, Result};
+pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
+pub use inputs::{PoseSetSource, open_template};
+pub use model::{MODEL_FORMAT, PoseModel};
+pub use prepared::PreparedMesh;
+pub use target::TargetTemplate;
+pub use train::{
+    LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainSummary, Trainer, describe,
+};
+pub use variant::Variant;

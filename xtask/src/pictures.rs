@@ -1,0 +1,87 @@
+//! Picture grids of transfers, so results can be looked at without a 3D viewer.
+
+use std::path::Path;
+
+use anyhow::Result;
+use npr_geom::TriMesh;
+use npr_pipeline::{EvalSet, PoseModel, TrainData};
+use npr_render::{Framing, GridOptions, Orientation, Panel, View, render_grid, write_png};
+
+/// Colours: source poses grey-blue, references green, results orange.
+const SOURCE: [u8; 3] = [150, 170, 200];
+const REFERENCE: [u8; 3] = [140, 190, 140];
+const RESULT: [u8; 3] = [235, 160, 90];
+
+/// Rows of (source pose, its reconstruction, then per target: reference, transfer) for the
+/// first `poses` held-out poses, written as a PNG.
+pub fn transfer_grid(model: &PoseModel, data: &TrainData, path: &Path) -> Result<()> {
+    let Some(held_out) = &data.held_out else {
+        return Ok(());
+    };
+    let shown: Vec<usize> = (0..held_out.len().min(4)).collect();
+    let set = EvalSet::new(model, held_out, &data.targets, Some(&shown))?;
+    let meshes = decoded_rows(model, &set)?;
+    let rows: Vec<Vec<Panel<'_>>> = meshes
+        .iter()
+        .map(|row| {
+            row.iter()
+                .map(|(mesh, label, color)| {
+                    Panel::new(mesh, View::Front)
+                        .with_color(*color)
+                        .with_label(label.clone())
+                })
+                .collect()
+        })
+        .collect();
+    write_grid(&rows, Orientation::Y_UP, path)
+}
+
+type Row = Vec<(TriMesh, String, [u8; 3])>;
+
+fn decoded_rows(model: &PoseModel, set: &EvalSet) -> Result<Vec<Row>> {
+    set.source_poses()
+        .iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let latent = model.extract_prepared(pose)?;
+            let mut row: Row = vec![
+                (pose.clone(), format!("source pose {i}"), SOURCE),
+                (
+                    model.decode(&latent, model.source())?,
+                    "reconstruction".into(),
+                    RESULT,
+                ),
+            ];
+            for t in set.targets() {
+                row.push((
+                    t.references()[i].clone(),
+                    format!("{} reference", t.target().name()),
+                    REFERENCE,
+                ));
+                row.push((
+                    model.decode(&latent, t.target())?,
+                    format!("{} {}", t.target().name(), model.variant()),
+                    RESULT,
+                ));
+            }
+            Ok(row)
+        })
+        .collect()
+}
+
+/// Renders panel rows (each row framed together) to `path`.
+pub fn write_grid(rows: &[Vec<Panel<'_>>], orientation: Orientation, path: &Path) -> Result<()> {
+    let mut options = GridOptions {
+        framing: Framing::PerRow,
+        orientation,
+        ..GridOptions::default()
+    };
+    options.render.width = 200;
+    options.render.height = 260;
+    let image = render_grid(rows, &options)?;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    write_png(path, &image)?;
+    Ok(())
+}

@@ -1,0 +1,203 @@
+//! `cargo xtask train-identity`: trains one identity's pose model.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use candle_core::Device;
+use clap::Args;
+use npr_nets::NetsConfig;
+use npr_pipeline::{
+    PoseSetSource, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe,
+};
+
+use crate::workspace_root;
+
+/// Options of `cargo xtask train-identity`.
+#[derive(Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// The source identity's poses: a folder of OBJ files (see --template), a glTF/GLB with
+    /// animation clips, or a .poseset(.gz) cache. Default: the embedded body in assets/body
+    /// (64 training poses; 16 held-out poses, also evaluated on two other body identities).
+    #[arg(long)]
+    pub poses: Option<PathBuf>,
+    /// File name of the template inside an OBJ folder.
+    #[arg(long, default_value = "template.obj")]
+    pub template: String,
+    /// Frames sampled per clip of a glTF source.
+    #[arg(long, default_value_t = 30)]
+    pub frames_per_clip: usize,
+    /// Hold out the last N poses of --poses for evaluation (the embedded default has its own).
+    #[arg(long, default_value_t = 0)]
+    pub held_out: usize,
+    /// `jacobian` (per-face Jacobians + Poisson solve, the main method) or `vertex`.
+    #[arg(long, default_value = "jacobian")]
+    pub variant: Variant,
+    /// Network sizes: `small` (trains on a laptop CPU in minutes), `paper` (the authors' sizes;
+    /// GPU-scale) or a JSON file holding an npr-nets NetsConfig.
+    #[arg(long, default_value = "small")]
+    pub config: String,
+    /// Optimizer steps (default 800).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Poses per step.
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Learning rate at the first step.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Learning rate at the last step (half-cosine decay in between).
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr_final: f64,
+    /// Seed of the initialization and the pose order (same seed, same model).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (default target/train/<set>-<variant>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Evaluate on the held-out poses every N steps (0: only at the end).
+    #[arg(long, default_value_t = 100)]
+    pub eval_every: u64,
+    /// Write a checkpoint every N steps (0: only at the end).
+    #[arg(long, default_value_t = 100)]
+    pub checkpoint_every: u64,
+    /// Ignore existing checkpoints in the output folder and start over.
+    #[arg(long)]
+    pub fresh: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The network sizes named by `--config`.
+pub fn nets_config(name: &str) -> Result<NetsConfig> {
+    Ok(match name {
+        "small" => NetsConfig::small(),
+        "paper" | "default" => NetsConfig::default(),
+        file => {
+            let text = std::fs::read_to_string(file).with_context(|| {
+                format!("--config {file}: not `small` or `paper`, and not a readable JSON file")
+            })?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("{file}: not an npr-nets NetsConfig JSON"))?
+        }
+    })
+}
+
+/// The training data named by the arguments.
+pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
+    let Some(path) = &args.poses else {
+        let body = npr_data::embedded::default_body()?;
+        return Ok(TrainData {
+            train: body.train,
+            held_out: Some(body.test_source),
+            targets: body.tests,
+        });
+    };
+    let source = PoseSetSource {
+        obj_template: args.template.clone(),
+        frames_per_clip: args.frames_per_clip,
+    };
+    let set = source.open(path)?;
+    if args.held_out >= set.len() {
+        bail!(
+            "--held-out {} leaves no training pose: {} has {} poses",
+            args.held_out,
+            path.display(),
+            set.len()
+        );
+    }
+    let n = set.len() - args.held_out;
+    let held_out = (args.held_out > 0)
+        .then(|| set.select(&(n..set.len()).collect::<Vec<_>>()))
+        .transpose()?;
+    Ok(TrainData {
+        train: set.select(&(0..n).collect::<Vec<_>>())?,
+        held_out,
+        targets: Vec::new(),
+    })
+}
+
+/// Runs the training described by `args`; returns the output folder.
+pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
+    let start = Instant::now();
+    let data = train_data(args)?;
+    let options = TrainOptions {
+        config: args.variant.configure(nets_config(&args.config)?),
+        steps: args.steps.unwrap_or(800),
+        batch: args.batch,
+        lr: args.lr,
+        lr_final: args.lr_final,
+        seed: args.seed,
+        ..TrainOptions::small(args.variant)
+    };
+    let out = args.out.clone().unwrap_or_else(|| {
+        workspace_root()
+            .join("target/train")
+            .join(format!("{}-{}", data.train.name(), args.variant))
+    });
+    println!(
+        "training the {} variant on {} ({} poses, {} vertices, {} faces; {} held out, {} targets), \
+         {} steps, seed {}, into {}",
+        args.variant,
+        data.train.name(),
+        data.train.len(),
+        data.train.vertex_count(),
+        data.train.face_count(),
+        data.held_out.as_ref().map_or(0, |s| s.len()),
+        data.targets.len(),
+        options.steps,
+        options.seed,
+        out.display()
+    );
+    let mut trainer = Trainer::new(&data, options, &out, args.fresh, &Device::Cpu)?;
+    if trainer.resumed_from() > 0 {
+        println!("resuming from step {}", trainer.resumed_from());
+    }
+    let run = RunOptions {
+        eval_every: args.eval_every,
+        checkpoint_every: args.checkpoint_every,
+        progress: !args.quiet,
+        verbose: true,
+    };
+    let summary = trainer.run(&run)?;
+    println!(
+        "done: {} steps ({} this run) in {:.0} s of training, {:.0} s in all",
+        summary.steps,
+        summary.steps - summary.resumed_from,
+        summary.train_seconds,
+        start.elapsed().as_secs_f64()
+    );
+    if let Some(line) = &summary.last {
+        println!("{}", describe(line));
+        report_eval(line);
+    }
+    println!("model:       {}", summary.model_dir.display());
+    println!("log:         {}", trainer.log_path().display());
+    println!("checkpoints: {}", out.join("checkpoints").display());
+    if data.held_out.is_some() {
+        let picture = out.join("transfer.png");
+        crate::pictures::transfer_grid(trainer.model(), &data, &picture)?;
+        println!("pictures:    {}", picture.display());
+    }
+    Ok(out)
+}
+
+fn report_eval(line: &npr_pipeline::LogLine) {
+    let Some(eval) = &line.eval else { return };
+    println!(
+        "PMD (×10⁻³, unit-cube frames) on {} held-out poses: reconstruction {:.4}",
+        eval.reconstruction.count,
+        eval.reconstruction.pmd * 1e3
+    );
+    for t in &eval.targets {
+        println!(
+            "  → {:<12} transfer {:.4}  (no transfer {:.4}; mean vertex distance {:.4} vs {:.4} ×10⁻²)",
+            t.name,
+            t.transfer.pmd * 1e3,
+            t.no_transfer.pmd * 1e3,
+            t.transfer.mean_distance * 1e2,
+            t.no_transfer.mean_distance * 1e2
+        );
+    }
+}
