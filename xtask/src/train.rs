@@ -132,9 +132,11 @@ pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {
-        workspace_root()
-            .join("target/train")
-            .join(format!("{}-{}", data.train.name(), args.variant))
+        workspace_root().join("target/train").join(format!(
+            "{}-{}",
+            data.train.name(),
+            args.variant
+        ))
     });
     println!(
         "training the {} variant on {} ({} poses, {} vertices, {} faces; {} held out, {} targets), \

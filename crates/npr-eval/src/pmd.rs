@@ -129,7 +129,10 @@ mod tests {
         let msg = VertexErrors::between_points(("pred.obj", &nan), ("gt.obj", &b))
             .unwrap_err()
             .to_string();
-        assert!(msg.contains("vertex 1") && msg.contains("pred.obj"), "{msg}");
+        assert!(
+            msg.contains("vertex 1") && msg.contains("pred.obj"),
+            "{msg}"
+        );
         assert!(matches!(
             bbox_centred("empty", &[]),
             Err(EvalError::Empty(n)) if n == "empty"

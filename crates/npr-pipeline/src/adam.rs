@@ -130,13 +130,15 @@ impl Adam {
         for (name, slot) in self.slots.iter_mut() {
             for (prefix, moment) in [("m", &mut slot.m), ("v", &mut slot.v)] {
                 let key = format!("{prefix}.{name}");
-                let t = stored.remove(&key).ok_or_else(|| PipelineError::BadCheckpoint {
-                    path: path.to_path_buf(),
-                    message: format!(
-                        "optimizer state lacks {key}; the checkpoint is from other networks, \
+                let t = stored
+                    .remove(&key)
+                    .ok_or_else(|| PipelineError::BadCheckpoint {
+                        path: path.to_path_buf(),
+                        message: format!(
+                            "optimizer state lacks {key}; the checkpoint is from other networks, \
                          start over with --fresh"
-                    ),
-                })?;
+                        ),
+                    })?;
                 if t.shape() != moment.shape() {
                     return Err(PipelineError::BadCheckpoint {
                         path: path.to_path_buf(),
@@ -175,7 +177,13 @@ mod tests {
             let dir = tempfile::tempdir().unwrap();
             let varmap = VarMap::new();
             let x = varmap
-                .get((4,), "x", candle_nn::Init::Const(0.0), DType::F32, &Device::Cpu)
+                .get(
+                    (4,),
+                    "x",
+                    candle_nn::Init::Const(0.0),
+                    DType::F32,
+                    &Device::Cpu,
+                )
                 .unwrap();
             let mut adam = Adam::new(&varmap, AdamConfig::default()).unwrap();
             for i in 0..300 {
@@ -192,7 +200,10 @@ mod tests {
             x.to_vec1::<f32>().unwrap()
         };
         let straight = run(None);
-        assert!(straight.iter().all(|v| (v - 3.0).abs() < 0.05), "{straight:?}");
+        assert!(
+            straight.iter().all(|v| (v - 3.0).abs() < 0.05),
+            "{straight:?}"
+        );
         assert_eq!(straight, run(Some(117)));
     }
 }

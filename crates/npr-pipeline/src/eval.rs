@@ -142,7 +142,11 @@ fn pick<'a>(set: &'a PoseSet, indices: &[usize]) -> Result<Vec<&'a TriMesh>> {
         .map(|&i| {
             set.pose(i).ok_or_else(|| PipelineError::InvalidArgument {
                 name: "evaluation poses",
-                message: format!("pose {i} does not exist in {} ({} poses)", set.name(), set.len()),
+                message: format!(
+                    "pose {i} does not exist in {} ({} poses)",
+                    set.name(),
+                    set.len()
+                ),
             })
         })
         .collect()

@@ -102,7 +102,10 @@ impl PoseModel {
     /// The extractor's tokens of a pose already in the normalized source frame (connectivity of
     /// the prepared template).
     pub fn tokens(&self, prepared_pose: &TriMesh) -> Result<Tokens> {
-        self.source.prepared().mesh().check_same_connectivity(prepared_pose)?;
+        self.source
+            .prepared()
+            .mesh()
+            .check_same_connectivity(prepared_pose)?;
         Ok(match &self.source_grads {
             Some(grads) => Tokens::faces(grads, prepared_pose)?,
             None => Tokens::vertices(prepared_pose),

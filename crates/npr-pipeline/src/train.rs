@@ -85,7 +85,10 @@ impl TrainOptions {
         if !(self.lr > 0.0 && self.lr.is_finite() && self.lr_final >= 0.0) {
             return bad(
                 "learning rate",
-                format!("{} → {}: use a positive value such as 1e-3", self.lr, self.lr_final),
+                format!(
+                    "{} → {}: use a positive value such as 1e-3",
+                    self.lr, self.lr_final
+                ),
             );
         }
         Ok(self.config.validate()?)
@@ -260,16 +263,15 @@ impl Trainer {
         let mut template = data.train.template().clone();
         template.set_name(data.train.name());
         let fingerprint = DataFingerprint::of(&data.train);
-        let latest = if fresh {
-            None
-        } else {
-            latest_checkpoint(out)?
-        };
+        let latest = if fresh { None } else { latest_checkpoint(out)? };
         let (nets, state) = match &latest {
             Some(dir) => {
                 let state: State = read_json(&dir.join("state.json"))?;
                 check_resume(&dir.join("state.json"), &state, &options, &fingerprint)?;
-                (PoseNets::load(&dir.join("nets.safetensors"), device)?, Some(state))
+                (
+                    PoseNets::load(&dir.join("nets.safetensors"), device)?,
+                    Some(state),
+                )
             }
             None => (PoseNets::new(options.config, options.seed, device)?, None),
         };
@@ -357,7 +359,11 @@ impl Trainer {
         let indices = self.batch_indices(self.step);
         for &i in &indices {
             let ex = &self.examples[i];
-            let latent = self.model.nets().extractor().forward(&ex.tokens, &ex.plan)?;
+            let latent = self
+                .model
+                .nets()
+                .extractor()
+                .forward(&ex.tokens, &ex.plan)?;
             let predicted = self.model.decode_tensor(&latent, self.model.source())?;
             let loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
             total = Some(match total {
@@ -634,7 +640,11 @@ fn check_resume(
     }
     let (s, o) = (&state.options, options);
     if s.config != o.config {
-        return mismatch("config", format!("{:?}", s.config), format!("{:?}", o.config));
+        return mismatch(
+            "config",
+            format!("{:?}", s.config),
+            format!("{:?}", o.config),
+        );
     }
     for (field, a, b) in [
         ("steps", s.steps.to_string(), o.steps.to_string()),
