@@ -3,8 +3,9 @@
 //! Subcommands: `report`, a geometry report that exercises the whole geometry kernel on real
 //! meshes (loading, validation, cleaning, normalization, the differential operators with a
 //! consistency check between them, face Jacobians of animated frames, farthest-point keypoints;
-//! with no mesh given it runs on the characters bundled in `assets/`), and `render`, PNG images
-//! of meshes and animation clips from several views.
+//! with no mesh given it runs on the characters bundled in `assets/`), `render`, PNG images
+//! of meshes and animation clips from several views, and `transfer`, poses and motion
+//! sequences of a trained model's source identity moved onto new target templates.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -14,6 +15,7 @@ use clap::{Parser, Subcommand};
 
 mod render;
 mod report;
+mod transfer;
 
 /// Neural pose representation: learn, transfer and generate poses of 3D meshes.
 #[derive(Parser, Debug)]
@@ -32,6 +34,10 @@ enum Command {
     /// Render meshes to a PNG: shaded views side by side, back faces tinted, optionally a
     /// wireframe and the frames of an animation clip.
     Render(render::RenderArgs),
+    /// Transfer poses and motion sequences of a trained model's source identity to new target
+    /// templates: OBJ files in the target's own frame, animated glTF (morph targets) for
+    /// sequences, optional PNG previews.
+    Transfer(transfer::TransferArgs),
 }
 
 fn main() -> Result<()> {
@@ -39,6 +45,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Report(args) => report::run(&args),
         Command::Render(args) => render::run(&args),
+        Command::Transfer(args) => transfer::run(&args),
     }
 }
 

@@ -417,7 +417,12 @@ impl Trainer {
             if done || every(self.step, run.eval_every) {
                 let line = self.log_line(&bar)?;
                 if run.verbose {
-                    bar.println(describe(&line));
+                    // A hidden bar swallows println.
+                    if bar.is_hidden() {
+                        eprintln!("{}", describe(&line));
+                    } else {
+                        bar.println(describe(&line));
+                    }
                 }
                 last = Some(line);
             }

@@ -1,0 +1,148 @@
+//! Training on a slice of the embedded body: a killed run resumes to exactly the result of an
+//! uninterrupted one; resuming with other options is refused; model folders round-trip.
+
+use std::path::Path;
+
+use candle_core::Device;
+use npr_data::PoseSet;
+use npr_pipeline::{
+    LogLine, PipelineError, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
+};
+
+fn data() -> TrainData {
+    let body = npr_data::embedded::default_body().expect("assets/body is committed");
+    let first = |set: &PoseSet, n: usize| set.select(&(0..n).collect::<Vec<_>>()).unwrap();
+    TrainData {
+        train: first(&body.train, 6),
+        held_out: Some(first(&body.test_source, 2)),
+        targets: body.tests.iter().map(|t| first(t, 2)).collect(),
+    }
+}
+
+fn options(variant: Variant) -> TrainOptions {
+    TrainOptions {
+        steps: 6,
+        seed: 7,
+        ..TrainOptions::small(variant)
+    }
+}
+
+const RUN: RunOptions = RunOptions {
+    eval_every: 2,
+    checkpoint_every: 2,
+    progress: false,
+    verbose: false,
+};
+
+fn weights(dir: &Path) -> Vec<u8> {
+    std::fs::read(dir.join("model/nets.safetensors")).unwrap()
+}
+
+/// The log without the wall-clock field.
+fn log(dir: &Path) -> Vec<LogLine> {
+    std::fs::read_to_string(dir.join("train-log.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut line: LogLine = serde_json::from_str(l).unwrap();
+            line.train_seconds = 0.0;
+            line
+        })
+        .collect()
+}
+
+#[test]
+fn killed_run_resumes_bit_for_bit() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    let opts = options(Variant::Jacobian);
+
+    Trainer::new(&data, opts, &straight, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN)
+        .unwrap();
+
+    // "Killed" after step 3: checkpoints at 2 exist, step 3's progress and its log are lost.
+    let mut first = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap();
+    let partial = first.run_until(3, &RUN).unwrap();
+    assert_eq!(partial.steps, 3);
+    assert!(!killed.join("model").exists(), "no final model before the end");
+    drop(first);
+
+    let mut resumed = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap();
+    assert_eq!(resumed.resumed_from(), 2);
+    let summary = resumed.run(&RUN).unwrap();
+    assert_eq!((summary.resumed_from, summary.steps), (2, 6));
+
+    assert_eq!(weights(&straight), weights(&killed), "weights differ after resuming");
+    assert_eq!(log(&straight), log(&killed));
+    assert_eq!(log(&straight).len(), 3);
+    // The two newest checkpoints are kept.
+    let mut kept: Vec<String> = std::fs::read_dir(killed.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.starts_with("step-"))
+        .collect();
+    kept.sort();
+    assert_eq!(kept, ["step-00000004", "step-00000006"]);
+}
+
+#[test]
+fn resuming_with_other_options_is_refused() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let opts = options(Variant::Vertex);
+    Trainer::new(&data, opts, &out, false, &Device::Cpu)
+        .unwrap()
+        .run_until(2, &RUN)
+        .unwrap();
+    let other = TrainOptions { lr: 5e-4, ..opts };
+    let err = Trainer::new(&data, other, &out, false, &Device::Cpu).unwrap_err();
+    match &err {
+        PipelineError::ResumeMismatch { field, .. } => assert_eq!(*field, "lr"),
+        e => panic!("expected a resume mismatch, got {e}"),
+    }
+    assert!(err.to_string().contains("--fresh"), "{err}");
+    // --fresh starts over.
+    let fresh = Trainer::new(&data, other, &out, true, &Device::Cpu).unwrap();
+    assert_eq!(fresh.resumed_from(), 0);
+    // Other data is refused too.
+    let mut less = data.clone();
+    less.train = less.train.select(&[0, 1, 2]).unwrap();
+    let err = Trainer::new(&less, opts, &out, false, &Device::Cpu).unwrap_err();
+    assert!(
+        matches!(err, PipelineError::ResumeMismatch { field: "data", .. }),
+        "{err}"
+    );
+}
+
+#[test]
+fn model_folder_round_trips_and_transfers_identically() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let opts = TrainOptions {
+        steps: 2,
+        ..options(Variant::Jacobian)
+    };
+    let summary = Trainer::new(&data, opts, &out, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN)
+        .unwrap();
+    let model = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();
+    assert_eq!(model.variant(), Variant::Jacobian);
+    assert_eq!(model.provenance()["steps"], 2);
+    let target = npr_pipeline::TargetTemplate::new(data.targets[0].template(), Variant::Jacobian)
+        .unwrap();
+    let pose = &data.held_out.as_ref().unwrap().poses()[0];
+    let a = model.transfer(pose, &target).unwrap();
+    let again = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();
+    let b = again.transfer(pose, &target).unwrap();
+    assert_eq!(a.positions(), b.positions());
+    assert_eq!(a.vertex_count(), data.targets[0].vertex_count());
+
+    let err = PoseModel::load(root.path(), &Device::Cpu).unwrap_err();
+    assert!(err.to_string().contains("not a model folder"), "{err}");
+}

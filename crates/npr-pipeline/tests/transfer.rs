@@ -1,0 +1,63 @@
+//! Transfer with freshly initialized networks (the properties hold for any weights): outputs
+//! come back in the target's own frame, bad inputs are refused with clear messages.
+
+use candle_core::Device;
+use npr_geom::{DVec3, TriMesh};
+use npr_nets::{NetsConfig, PoseNets};
+use npr_pipeline::{PipelineError, PoseModel, TargetTemplate, Variant};
+
+fn model(variant: Variant) -> (PoseModel, npr_data::embedded::EmbeddedBody) {
+    let body = npr_data::embedded::default_body().unwrap();
+    let nets = PoseNets::new(variant.configure(NetsConfig::small()), 3, &Device::Cpu).unwrap();
+    (PoseModel::new(nets, body.train.template()).unwrap(), body)
+}
+
+fn moved(mesh: &TriMesh, scale: f64, offset: DVec3) -> TriMesh {
+    let p = mesh.positions().iter().map(|p| *p * scale + offset).collect();
+    mesh.with_positions("moved", p).unwrap()
+}
+
+#[test]
+fn results_follow_the_target_into_its_own_frame() {
+    for variant in Variant::ALL {
+        let (model, body) = model(variant);
+        let template = body.tests[0].template();
+        let offset = DVec3::new(3.0, -1.0, 0.5);
+        let here = TargetTemplate::new(template, variant).unwrap();
+        let there = TargetTemplate::new(&moved(template, 2.5, offset), variant).unwrap();
+        // Normalization makes transfer equivariant: the moved target gets the moved result.
+        let pose = &body.test_source.poses()[1];
+        let a = model.transfer(pose, &here).unwrap();
+        let b = model.transfer(pose, &there).unwrap();
+        let worst = a
+            .positions()
+            .iter()
+            .zip(b.positions())
+            .map(|(p, q)| (*p * 2.5 + offset).distance(*q))
+            .fold(0.0, f64::max);
+        // f32 networks on coordinates of size ~3: relative 1e-6.
+        assert!(worst < 1e-4, "{variant}: {worst}");
+    }
+}
+
+#[test]
+fn bad_inputs_are_refused_with_names() {
+    let (model, body) = model(Variant::Jacobian);
+    let target = TargetTemplate::new(body.tests[0].template(), Variant::Vertex).unwrap();
+    let latent = model.extract(&body.test_source.poses()[0]).unwrap();
+    let err = model.decode(&latent, &target).unwrap_err();
+    assert!(
+        matches!(err, PipelineError::InvalidArgument { name: "target", .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("vertex variant"), "{err}");
+    // A pose of another mesh (the Fox) is not a pose of the source.
+    let fox = npr_geom::io::gltf::GltfAsset::open(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/gltf/Fox.glb"),
+    )
+    .unwrap()
+    .rest_mesh()
+    .unwrap();
+    let err = model.extract(&fox).unwrap_err().to_string();
+    assert!(err.contains("vert"), "{err}");
+}
