@@ -8,6 +8,8 @@ use npr_geom::io::gltf::GltfAsset;
 use npr_geom::io::obj::write_obj;
 use npr_geom::{CleanOptions, clean};
 
+mod eval_animals;
+mod eval_body;
 mod pictures;
 mod train;
 
@@ -50,6 +52,14 @@ enum Task {
     /// Jacobian model on the embedded body in assets/body (about 10 minutes on a 2-core CPU),
     /// printing the PMD it reaches on held-out poses and two other identities.
     TrainIdentity(train::TrainArgs),
+    /// Train both variants on the default body identity of the body benchmark and report PMD on
+    /// its 40 test identities against the no-transfer floor (writes results.json, report.md and
+    /// a picture grid under target/eval-body/).
+    EvalBody(eval_body::EvalBodyArgs),
+    /// Train on the Sumner & Popović cat and horse (../shared/data) and transfer to the lion and
+    /// the elephant: PMD against the deformation-transfer references, pictures, and the
+    /// elephant gallop as an animated glTF (under target/eval-animals/).
+    EvalAnimals(eval_animals::EvalAnimalsArgs),
 }
 
 /// (file stem, major, minor) of the benchmark tori; must match `mesh()` in the npr-geom bench.
@@ -70,6 +80,8 @@ fn main() -> Result<()> {
             assets,
         } => make_body_benchmark(out, reduced, assets),
         Task::TrainIdentity(args) => train::train_identity(&args).map(|_| ()),
+        Task::EvalBody(args) => eval_body::eval_body(&args),
+        Task::EvalAnimals(args) => eval_animals::eval_animals(&args),
     }
 }
 

@@ -185,6 +185,14 @@ pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
     Ok(out)
 }
 
+/// `body` for the embedded default, else the pose set's name.
+fn run_name(args: &TrainArgs, data: &TrainData) -> String {
+    match &args.poses {
+        None => "body".into(),
+        Some(_) => data.train.name().into(),
+    }
+}
+
 fn report_eval(line: &npr_pipeline::LogLine) {
     let Some(eval) = &line.eval else { return };
     println!(

@@ -27,7 +27,8 @@ pub struct TransferArgs {
     /// with animation clips (each clip a motion sequence), or a .poseset(.gz) cache. Repeatable.
     #[arg(long, short, required = true)]
     source: Vec<PathBuf>,
-    /// Target templates (OBJ, or glTF/GLB drawn in their rest pose), in the same canonical frame
+    /// Target templates (OBJ, glTF/GLB in their rest pose, or a .poseset(.gz)'s template), in
+    /// the same canonical frame
     /// as the source (same up and forward axes, a similar rest pose). Repeatable.
     #[arg(long, short, required = true)]
     target: Vec<PathBuf>,
@@ -60,7 +61,10 @@ struct Sequence {
 /// Transfers every source sequence to every target.
 pub fn run(args: &TransferArgs) -> Result<()> {
     if !(args.fps.is_finite() && args.fps > 0.0) {
-        bail!("--fps {} must be a positive number of frames per second", args.fps);
+        bail!(
+            "--fps {} must be a positive number of frames per second",
+            args.fps
+        );
     }
     if args.frames_per_clip == 0 {
         bail!("--frames-per-clip must be at least 1");
@@ -104,8 +108,15 @@ pub fn run(args: &TransferArgs) -> Result<()> {
         );
         let stem = file_stem(path);
         for seq in &sequences {
-            transfer_sequence(&model, &target, seq, &args.out.join(&stem), args, orientation)
-                .with_context(|| format!("transferring {} to {}", seq.name, path.display()))?;
+            transfer_sequence(
+                &model,
+                &target,
+                seq,
+                &args.out.join(&stem),
+                args,
+                orientation,
+            )
+            .with_context(|| format!("transferring {} to {}", seq.name, path.display()))?;
         }
     }
     Ok(())
@@ -133,7 +144,10 @@ fn transfer_sequence(
     let obj_dir = dir.join(&seq.name);
     ensure_dir(&obj_dir)?;
     for (i, m) in results.iter().enumerate() {
-        write_obj(obj_dir.join(format!("{}.obj", pose_file_stem(m.name(), i))), m)?;
+        write_obj(
+            obj_dir.join(format!("{}.obj", pose_file_stem(m.name(), i))),
+            m,
+        )?;
     }
     println!(
         "  {}: {} poses in {:.2} s ({:.0} ms each) -> {}",
@@ -254,9 +268,7 @@ fn load_sources(path: &Path, args: &TransferArgs) -> Result<Vec<Sequence>> {
         if files.is_empty() {
             bail!("{}: no .obj files to transfer", path.display());
         }
-        files.sort_by(|a, b| {
-            npr_data::natural_cmp(&a.to_string_lossy(), &b.to_string_lossy())
-        });
+        files.sort_by(|a, b| npr_data::natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
         files
             .iter()
             .map(|f| read_obj(f).map_err(anyhow::Error::from))
@@ -313,6 +325,12 @@ fn pose_file_stem(name: &str, index: usize) -> String {
 
 fn sanitize(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }

@@ -74,18 +74,24 @@ impl PoseSetSource {
     }
 }
 
-/// Reads a template mesh: an OBJ, or the rest (bind) pose of a glTF/GLB.
+/// Reads a template mesh: an OBJ, the rest (bind) pose of a glTF/GLB, or the template of a
+/// `.poseset(.gz)` cache.
 pub fn open_template(path: &Path) -> Result<TriMesh> {
     let lower = path.to_string_lossy().to_ascii_lowercase();
     if lower.ends_with(".obj") {
         Ok(read_obj(path)?)
     } else if lower.ends_with(".gltf") || lower.ends_with(".glb") {
         Ok(GltfAsset::open(path)?.rest_mesh()?)
+    } else if lower.ends_with(".poseset.gz") || lower.ends_with(".poseset") {
+        let set = PoseSetSource::default().open(path)?;
+        let mut template = set.template().clone();
+        template.set_name(set.name());
+        Ok(template)
     } else {
         Err(PipelineError::InvalidArgument {
             name: "template",
             message: format!(
-                "{}: expected an .obj, .gltf or .glb mesh file",
+                "{}: expected an .obj, .gltf, .glb mesh or a .poseset(.gz) file",
                 path.display()
             ),
         })

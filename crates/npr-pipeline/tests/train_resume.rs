@@ -67,7 +67,10 @@ fn killed_run_resumes_bit_for_bit() {
     let mut first = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap();
     let partial = first.run_until(3, &RUN).unwrap();
     assert_eq!(partial.steps, 3);
-    assert!(!killed.join("model").exists(), "no final model before the end");
+    assert!(
+        !killed.join("model").exists(),
+        "no final model before the end"
+    );
     drop(first);
 
     let mut resumed = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap();
@@ -75,7 +78,11 @@ fn killed_run_resumes_bit_for_bit() {
     let summary = resumed.run(&RUN).unwrap();
     assert_eq!((summary.resumed_from, summary.steps), (2, 6));
 
-    assert_eq!(weights(&straight), weights(&killed), "weights differ after resuming");
+    assert_eq!(
+        weights(&straight),
+        weights(&killed),
+        "weights differ after resuming"
+    );
     assert_eq!(log(&straight), log(&killed));
     assert_eq!(log(&straight).len(), 3);
     // The two newest checkpoints are kept.
@@ -134,8 +141,8 @@ fn model_folder_round_trips_and_transfers_identically() {
     let model = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();
     assert_eq!(model.variant(), Variant::Jacobian);
     assert_eq!(model.provenance()["steps"], 2);
-    let target = npr_pipeline::TargetTemplate::new(data.targets[0].template(), Variant::Jacobian)
-        .unwrap();
+    let target =
+        npr_pipeline::TargetTemplate::new(data.targets[0].template(), Variant::Jacobian).unwrap();
     let pose = &data.held_out.as_ref().unwrap().poses()[0];
     let a = model.transfer(pose, &target).unwrap();
     let again = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();

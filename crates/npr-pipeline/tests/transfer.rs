@@ -13,7 +13,11 @@ fn model(variant: Variant) -> (PoseModel, npr_data::embedded::EmbeddedBody) {
 }
 
 fn moved(mesh: &TriMesh, scale: f64, offset: DVec3) -> TriMesh {
-    let p = mesh.positions().iter().map(|p| *p * scale + offset).collect();
+    let p = mesh
+        .positions()
+        .iter()
+        .map(|p| *p * scale + offset)
+        .collect();
     mesh.with_positions("moved", p).unwrap()
 }
 

@@ -1,0 +1,332 @@
+//! `cargo xtask eval-body`: both variants trained on the default body identity and evaluated on
+//! the 40 test identities of the body benchmark, next to the no-transfer floor.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use candle_core::Device;
+use clap::Args;
+use npr_data::PoseSet;
+use npr_eval::ErrorSummary;
+use npr_pipeline::{
+    EvalReport, EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
+};
+use npr_render::{Orientation, Panel, View};
+use serde::{Deserialize, Serialize};
+
+use crate::pictures::write_grid;
+use crate::workspace_root;
+
+/// Options of `cargo xtask eval-body`.
+#[derive(Args, Debug)]
+pub struct EvalBodyArgs {
+    /// The benchmark folder (`cargo xtask make-body-benchmark --reduced` writes
+    /// target/body-benchmark-reduced, the default).
+    #[arg(long)]
+    benchmark: Option<PathBuf>,
+    /// Training steps of each variant (small configuration, batch 1).
+    #[arg(long, default_value_t = 1500)]
+    steps: u64,
+    /// Test poses evaluated per identity (the first N of the 300; 0: all).
+    #[arg(long, default_value_t = 30)]
+    test_poses: usize,
+    /// Seed of both trainings.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder (models, logs, results.json, report.md, grid.png).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Retrain from scratch instead of resuming / reusing finished trainings.
+    #[arg(long)]
+    fresh: bool,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Deserialize)]
+struct BenchmarkIndex {
+    train: String,
+    test_source: String,
+    test_identities: Vec<IdentityEntry>,
+    vertices: usize,
+    faces: usize,
+}
+
+#[derive(Deserialize)]
+struct IdentityEntry {
+    file: String,
+    spread: f64,
+}
+
+/// One identity's errors, per method.
+#[derive(Serialize)]
+struct IdentityRow {
+    name: String,
+    spread: f64,
+    jacobian: ErrorSummary,
+    vertex: ErrorSummary,
+    no_transfer: ErrorSummary,
+}
+
+#[derive(Serialize)]
+struct Results {
+    benchmark: String,
+    vertices: usize,
+    faces: usize,
+    steps: u64,
+    test_poses: usize,
+    train_seconds: [f64; 2],
+    eval_seconds: [f64; 2],
+    identities: Vec<IdentityRow>,
+}
+
+pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
+    let root = workspace_root();
+    let bench = args
+        .benchmark
+        .clone()
+        .unwrap_or_else(|| root.join("target/body-benchmark-reduced"));
+    let index_path = bench.join("benchmark.json");
+    if !index_path.is_file() {
+        bail!(
+            "{}: no body benchmark there; make it with `cargo xtask fetch-data && cargo xtask \
+             make-body-benchmark --reduced` (about 375 MB)",
+            bench.display()
+        );
+    }
+    let index: BenchmarkIndex = serde_json::from_str(&std::fs::read_to_string(&index_path)?)
+        .with_context(|| format!("{}: not a benchmark index", index_path.display()))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| root.join("target/eval-body"));
+    let load = |file: &str| {
+        PoseSet::read_cache(bench.join(file)).with_context(|| format!("reading {file}"))
+    };
+    let t = Instant::now();
+    let train = load(&index.train)?;
+    let test_source = load(&index.test_source)?;
+    let targets: Vec<PoseSet> = index
+        .test_identities
+        .iter()
+        .map(|e| load(&e.file))
+        .collect::<Result<_>>()?;
+    let poses = if args.test_poses == 0 {
+        test_source.len()
+    } else {
+        args.test_poses.min(test_source.len())
+    };
+    let picked: Vec<usize> = (0..poses).collect();
+    println!(
+        "body benchmark {}: {} train poses, {} identities × {} of {} test poses, {} vertices \
+         (loaded in {:.1} s)",
+        bench.display(),
+        train.len(),
+        targets.len(),
+        poses,
+        test_source.len(),
+        index.vertices,
+        t.elapsed().as_secs_f64()
+    );
+    // Training watches the first 16 test poses on a close and a wide identity.
+    let watch: Vec<usize> = (0..16.min(test_source.len())).collect();
+    let data = TrainData {
+        train,
+        held_out: Some(test_source.select(&watch)?),
+        targets: [0usize, 10]
+            .iter()
+            .filter_map(|&i| targets.get(i))
+            .map(|t| t.select(&watch))
+            .collect::<npr_data::Result<_>>()?,
+    };
+    let mut models = Vec::new();
+    let (mut train_seconds, mut eval_seconds) = ([0.0; 2], [0.0; 2]);
+    let mut reports: Vec<EvalReport> = Vec::new();
+    for (k, variant) in Variant::ALL.into_iter().enumerate() {
+        let options = TrainOptions {
+            steps: args.steps,
+            seed: args.seed,
+            ..TrainOptions::small(variant)
+        };
+        let dir = out.join(variant.name());
+        println!(
+            "training the {variant} variant, {} steps -> {}",
+            args.steps,
+            dir.display()
+        );
+        let mut trainer = Trainer::new(&data, options, &dir, args.fresh, &Device::Cpu)?;
+        let summary = trainer.run(&RunOptions {
+            eval_every: 250,
+            checkpoint_every: 100,
+            progress: !args.quiet,
+            verbose: true,
+        })?;
+        train_seconds[k] = summary.train_seconds;
+        let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
+        let t = Instant::now();
+        let set = EvalSet::new(&model, &test_source, &targets, Some(&picked))?;
+        let bar = if args.quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::new(poses as u64)
+        };
+        let report = set.evaluate(&model, || bar.inc(1))?;
+        bar.finish_and_clear();
+        eval_seconds[k] = t.elapsed().as_secs_f64();
+        println!(
+            "{variant}: transfer {}; no transfer {} ({:.0} s)",
+            report.transfer(),
+            report.no_transfer(),
+            eval_seconds[k]
+        );
+        reports.push(report);
+        models.push((model, set));
+    }
+    let identities: Vec<IdentityRow> = index
+        .test_identities
+        .iter()
+        .enumerate()
+        .map(|(i, e)| IdentityRow {
+            name: reports[0].targets[i].name.clone(),
+            spread: e.spread,
+            jacobian: reports[0].targets[i].transfer,
+            vertex: reports[1].targets[i].transfer,
+            no_transfer: reports[0].targets[i].no_transfer,
+        })
+        .collect();
+    let results = Results {
+        benchmark: bench.display().to_string(),
+        vertices: index.vertices,
+        faces: index.faces,
+        steps: args.steps,
+        test_poses: poses,
+        train_seconds,
+        eval_seconds,
+        identities,
+    };
+    std::fs::create_dir_all(&out)?;
+    let json = out.join("results.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&results)?)?;
+    let md = out.join("report.md");
+    let table = table(&results);
+    std::fs::write(&md, &table)?;
+    let grid = out.join("grid.png");
+    picture(&models, &grid)?;
+    println!("{table}");
+    println!(
+        "results: {}\nreport:  {}\ngrid:    {}",
+        json.display(),
+        md.display(),
+        grid.display()
+    );
+    Ok(())
+}
+
+/// The markdown table: PMD and distances per method, over close, wide and all identities.
+fn table(r: &Results) -> String {
+    let groups: [(&str, Box<dyn Fn(&IdentityRow) -> bool>); 3] = [
+        ("close", Box::new(|i: &IdentityRow| i.spread < 0.1)),
+        ("wide", Box::new(|i: &IdentityRow| i.spread >= 0.1)),
+        ("all", Box::new(|_: &IdentityRow| true)),
+    ];
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| method | PMD ×10⁻³ close | PMD ×10⁻³ wide | PMD ×10⁻³ all | mean dist ×10⁻² all | max dist ×10⁻² all |\n| --- | --- | --- | --- | --- | --- |"
+    );
+    type Pick = fn(&IdentityRow) -> &ErrorSummary;
+    let methods: [(&str, Pick); 3] = [
+        ("Jacobian (ours, small)", |i| &i.jacobian),
+        ("vertex (Sec. 3.2, small)", |i| &i.vertex),
+        ("no transfer (target at rest)", |i| &i.no_transfer),
+    ];
+    for (name, pick) in methods {
+        let sums: Vec<ErrorSummary> = groups
+            .iter()
+            .map(|(_, keep)| {
+                let mut sum = ErrorSummary::default();
+                for row in r.identities.iter().filter(|i| keep(i)) {
+                    sum.merge(pick(row));
+                }
+                sum
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
+            sums[0].pmd * 1e3,
+            sums[1].pmd * 1e3,
+            sums[2].pmd * 1e3,
+            sums[2].mean_distance * 1e2,
+            sums[2].max_distance * 1e2
+        );
+    }
+    let close = r.identities.iter().filter(|i| i.spread < 0.1).count();
+    let _ = writeln!(
+        s,
+        "\n{} identities ({close} close, {} wide) × {} test poses each, {} vertices / {} faces; \
+         {} steps per variant (train {:.0} s / {:.0} s, evaluation {:.0} s / {:.0} s).",
+        r.identities.len(),
+        r.identities.len() - close,
+        r.test_poses,
+        r.vertices,
+        r.faces,
+        r.steps,
+        r.train_seconds[0],
+        r.train_seconds[1],
+        r.eval_seconds[0],
+        r.eval_seconds[1]
+    );
+    s
+}
+
+/// Rows = four identities; per test pose: source, reference, Jacobian, vertex.
+fn picture(models: &[(PoseModel, EvalSet)], path: &Path) -> Result<()> {
+    let (jac, jac_set) = &models[0];
+    let (vert, vert_set) = &models[1];
+    let n = jac_set.targets().len();
+    let rows_of: Vec<usize> = [0usize, 10, 20, 30]
+        .into_iter()
+        .filter(|&i| i < n)
+        .collect();
+    let poses = [0usize, 1];
+    let mut meshes = Vec::new();
+    for &t in &rows_of {
+        let mut row = Vec::new();
+        for &p in &poses {
+            let source = &jac_set.source_poses()[p];
+            let a = jac.decode(
+                &jac.extract_prepared(source)?,
+                jac_set.targets()[t].target(),
+            )?;
+            let vs = &vert_set.source_poses()[p];
+            let b = vert.decode(&vert.extract_prepared(vs)?, vert_set.targets()[t].target())?;
+            let name = jac_set.targets()[t].target().name().to_owned();
+            row.push((source.clone(), format!("source pose {p}"), [150, 170, 200]));
+            row.push((
+                jac_set.targets()[t].references()[p].clone(),
+                format!("{name} reference"),
+                [140, 190, 140],
+            ));
+            row.push((a, "Jacobian".to_owned(), [235, 160, 90]));
+            row.push((b, "vertex".to_owned(), [220, 120, 120]));
+        }
+        meshes.push(row);
+    }
+    let rows: Vec<Vec<Panel<'_>>> = meshes
+        .iter()
+        .map(|row| {
+            row.iter()
+                .map(|(m, label, color)| {
+                    Panel::new(m, View::Front)
+                        .with_color(*color)
+                        .with_label(label.clone())
+                })
+                .collect()
+        })
+        .collect();
+    write_grid(&rows, Orientation::Y_UP, path)
+}
