@@ -134,7 +134,7 @@ pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
     let out = args.out.clone().unwrap_or_else(|| {
         workspace_root().join("target/train").join(format!(
             "{}-{}",
-            data.train.name(),
+            run_name(args, &data),
             args.variant
         ))
     });

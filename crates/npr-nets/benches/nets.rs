@@ -1,12 +1,19 @@
 //! Forward and forward+backward of the pose extractor g and the pose applier h, for the small
 //! and the default configuration, on generated tori of 2k and 14k faces (face tokens, Jacobian
-//! output). Run with `cargo bench -p npr-nets` on a quiet machine.
+//! output). Run with `cargo bench -p npr-nets` on a quiet machine; `scripts/bench/nets.sh` runs
+//! it against the same architecture in PyTorch (`scripts/bench/nets_torch.py`).
+//!
+//! Prints each configuration's parameter count; with `NPR_NETS_PEER_DIR` set it also writes the
+//! weights and reference outputs that the PyTorch script checks itself against
+//! ([`dump_for_peer`]). With `NPR_NETS_CPU_TIME` set, criterion measures the CPU time of the
+//! whole process ([`ProcessCpuTime`]) instead of wall time, for runs on a shared machine.
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use candle_core::{Device, Tensor};
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::Criterion;
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, UnitCubeTransform};
@@ -31,17 +38,125 @@ fn case(n: usize) -> Case {
     }
 }
 
+/// Prints the parameter count of `nets`. With `NPR_NETS_PEER_DIR` set, also writes for the
+/// PyTorch peer: the checkpoint `<dir>/<config_name>.safetensors` (+ `.json`), and
+/// `<dir>/<config_name>-2k.safetensors` with g's latent on the 2k case, h's output, and the
+/// gradients of `extractor.embed.weight` and `applier.out.weight` under the benchmarked losses,
+/// so the peer can check that it computes the same function.
+fn dump_for_peer(config_name: &str, nets: &PoseNets, case: &Case) {
+    let count: usize = nets
+        .varmap()
+        .all_vars()
+        .iter()
+        .map(|v| v.elem_count())
+        .sum();
+    let tensors = nets.varmap().all_vars().len();
+    println!("npr-nets {config_name}: {tensors} tensors, {count} parameters");
+    let Some(dir) = std::env::var_os("NPR_NETS_PEER_DIR") else {
+        return;
+    };
+    let dir = std::path::Path::new(&dir);
+    std::fs::create_dir_all(dir).expect("peer folder");
+    nets.save(&dir.join(format!("{config_name}.safetensors")))
+        .expect("checkpoint");
+    let var = |name: &str| {
+        nets.varmap().data().lock().expect("parameter map")[name]
+            .as_tensor()
+            .clone()
+    };
+    let (g, h) = (nets.extractor(), nets.applier());
+    let plan = g.plan(case.tokens.positions(), 0).expect("plan");
+    let z = g.forward(&case.tokens, &plan).unwrap();
+    let loss = (squared_sum(z.features()) + squared_sum(z.global())).unwrap();
+    let g_grads = loss.backward().unwrap();
+    let z = PoseLatent::new(
+        z.keypoints().detach(),
+        z.features().detach(),
+        z.global().detach(),
+        nets.config().extractor.latent_dim,
+    )
+    .unwrap();
+    let j = h.forward(&z, &case.queries).unwrap();
+    let h_grads = squared_sum(&j).backward().unwrap();
+    let grad = |store: &candle_core::backprop::GradStore, name: &str| {
+        store.get(&var(name)).expect("gradient").clone()
+    };
+    let out = std::collections::HashMap::from([
+        ("keypoints", z.keypoints().clone()),
+        ("features", z.features().clone()),
+        ("global", z.global().clone()),
+        ("jacobians", j.detach()),
+        (
+            "grad.extractor.embed.weight",
+            grad(&g_grads, "extractor.embed.weight"),
+        ),
+        (
+            "grad.applier.out.weight",
+            grad(&h_grads, "applier.out.weight"),
+        ),
+    ]);
+    candle_core::safetensors::save(&out, dir.join(format!("{config_name}-2k.safetensors")))
+        .expect("outputs");
+}
+
 fn squared_sum(t: &Tensor) -> Tensor {
     t.sqr().unwrap().sum_all().unwrap()
 }
 
-fn nets(c: &mut Criterion) {
+/// CPU time of all of the process's threads (the sum of `/proc/self/task/*/schedstat`'s time on
+/// CPU, in ns): unlike wall time it does not count the time other processes hold the cores.
+/// Reported in criterion's duration units.
+struct ProcessCpuTime;
+
+fn process_cpu_ns() -> u64 {
+    std::fs::read_dir("/proc/self/task")
+        .expect("/proc/self/task")
+        .filter_map(|task| {
+            let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+            stat.split_whitespace().next()?.parse::<u64>().ok()
+        })
+        .sum()
+}
+
+static WALL: WallTime = WallTime;
+
+impl Measurement for ProcessCpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+
+    fn start(&self) -> u64 {
+        process_cpu_ns()
+    }
+
+    fn end(&self, start: u64) -> u64 {
+        process_cpu_ns().saturating_sub(start)
+    }
+
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+
+    fn zero(&self) -> u64 {
+        0
+    }
+
+    fn to_f64(&self, ns: &u64) -> f64 {
+        *ns as f64
+    }
+
+    fn formatter(&self) -> &dyn ValueFormatter {
+        WALL.formatter()
+    }
+}
+
+fn nets<M: Measurement>(c: &mut Criterion<M>) {
     let cases = [("2k", case(32)), ("14k", case(84))];
     for (config_name, config) in [
         ("small", NetsConfig::small()),
         ("default", NetsConfig::default()),
     ] {
         let nets = PoseNets::new(config, 0, &Device::Cpu).expect("builds");
+        dump_for_peer(config_name, &nets, &cases[0].1);
         let (g, h) = (nets.extractor(), nets.applier());
         let mut group = c.benchmark_group(format!("nets_{config_name}"));
         group
@@ -83,5 +198,16 @@ fn nets(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, nets);
-criterion_main!(benches);
+fn main() {
+    if std::env::var_os("NPR_NETS_CPU_TIME").is_some() {
+        let mut c = Criterion::default()
+            .with_measurement(ProcessCpuTime)
+            .configure_from_args();
+        nets(&mut c);
+        c.final_summary();
+    } else {
+        let mut c = Criterion::default().configure_from_args();
+        nets(&mut c);
+        c.final_summary();
+    }
+}
