@@ -10,6 +10,7 @@ use anyhow::{Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_data::{DataPaths, PoseSet, sumner};
+use npr_eval::{ErrorSummary, VertexErrors};
 use npr_geom::io::gltf::{MorphExportOptions, write_morph_animation};
 use npr_pipeline::{EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant};
 use npr_render::{Orientation, Panel, View};
@@ -37,54 +38,92 @@ pub struct EvalAnimalsArgs {
     quiet: bool,
 }
 
-/// A source animal's split: training poses, held-out poses and their references on the target.
+/// A source animal: its poses with the references on the target, and which are trained on.
 struct Pair {
     name: &'static str,
-    data: TrainData,
-    /// Training poses on the target (references of the training-pose transfers).
-    seen_source: PoseSet,
-    seen_target: PoseSet,
-    /// Every source pose and its reference, in order (for the animation).
-    sequence: Option<(PoseSet, PoseSet)>,
+    /// Every source pose and, pose-wise, its reference on the target.
+    source: PoseSet,
+    target: PoseSet,
+    /// Source poses trained on besides `source`'s seen ones (the horse's 10 extra poses).
+    extra: Vec<npr_geom::TriMesh>,
+    seen: fn(usize) -> bool,
+    /// Write the transferred sequence as an animated GLB.
+    animate: bool,
 }
 
-fn split(set: &PoseSet, keep: impl Fn(usize) -> bool) -> npr_data::Result<PoseSet> {
-    set.select(&(0..set.len()).filter(|&i| keep(i)).collect::<Vec<_>>())
+impl Pair {
+    fn split(&self, set: &PoseSet, seen: bool) -> npr_data::Result<PoseSet> {
+        set.select(
+            &(0..set.len())
+                .filter(|&i| (self.seen)(i) == seen)
+                .collect::<Vec<_>>(),
+        )
+    }
+
+    /// Training poses, and four held-out poses watched during training.
+    fn data(&self) -> Result<TrainData> {
+        let mut train = self.split(&self.source, true)?.into_parts().1;
+        train.extend(self.extra.iter().cloned());
+        let held = self.split(&self.source, false)?;
+        let watch: Vec<usize> = (0..held.len().min(4)).collect();
+        Ok(TrainData {
+            train: PoseSet::new(self.source.name(), self.source.template().clone(), train)?,
+            held_out: Some(held.select(&watch)?),
+            targets: vec![self.split(&self.target, false)?.select(&watch)?],
+        })
+    }
 }
 
 fn pairs(paths: &DataPaths) -> Result<Vec<Pair>> {
     let cat_lion = sumner::cat_lion(paths)?;
-    // Cat: train on poses 1–6, hold out 7–9.
-    let seen = |i: usize| i < 6;
-    let cat = Pair {
-        name: "cat-lion",
-        data: TrainData {
-            train: split(&cat_lion.source, seen)?,
-            held_out: Some(split(&cat_lion.source, |i| !seen(i))?),
-            targets: vec![split(&cat_lion.target, |i| !seen(i))?],
-        },
-        seen_source: split(&cat_lion.source, seen)?,
-        seen_target: split(&cat_lion.target, seen)?,
-        sequence: None,
-    };
-    // Horse: train on its 10 poses and the even gallop frames, hold out the odd frames.
     let gallop = sumner::horse_elephant_gallop(paths)?;
-    let poses = sumner::horse_poses(paths)?;
-    let even = |i: usize| i % 2 == 0;
-    let mut train = poses.poses().to_vec();
-    train.extend(split(&gallop.source, even)?.into_parts().1);
-    let horse = Pair {
-        name: "horse-elephant",
-        data: TrainData {
-            train: PoseSet::new("horse", gallop.source.template().clone(), train)?,
-            held_out: Some(split(&gallop.source, |i| !even(i))?),
-            targets: vec![split(&gallop.target, |i| !even(i))?],
+    let horse_poses = sumner::horse_poses(paths)?;
+    Ok(vec![
+        // Cat: train on poses 1–6, hold out 7–9.
+        Pair {
+            name: "cat-lion",
+            source: cat_lion.source,
+            target: cat_lion.target,
+            extra: Vec::new(),
+            seen: |i| i < 6,
+            animate: false,
         },
-        seen_source: split(&gallop.source, even)?,
-        seen_target: split(&gallop.target, even)?,
-        sequence: Some((gallop.source, gallop.target)),
+        // Horse: train on its 10 poses and the even gallop frames, hold out the odd frames.
+        Pair {
+            name: "horse-elephant",
+            source: gallop.source,
+            target: gallop.target,
+            extra: horse_poses.into_parts().1,
+            seen: |i| i % 2 == 0,
+            animate: true,
+        },
+    ])
+}
+
+/// Errors of the seen and the held-out poses, their no-transfer floors, and every transfer
+/// (normalized target frame).
+struct Outcome {
+    seen: [ErrorSummary; 2],
+    held_out: [ErrorSummary; 2],
+    transfers: Vec<npr_geom::TriMesh>,
+}
+
+fn transfer_all(model: &PoseModel, set: &EvalSet, seen: fn(usize) -> bool) -> Result<Outcome> {
+    let t = &set.targets()[0];
+    let mut out = Outcome {
+        seen: Default::default(),
+        held_out: Default::default(),
+        transfers: Vec::new(),
     };
-    Ok(vec![cat, horse])
+    for (i, pose) in set.source_poses().iter().enumerate() {
+        let result = model.decode(&model.extract_prepared(pose)?, t.target())?;
+        let reference = &t.references()[i];
+        let group = if seen(i) { &mut out.seen } else { &mut out.held_out };
+        group[0].push(&VertexErrors::between(&result, reference)?);
+        group[1].push(&VertexErrors::between(t.target().prepared().mesh(), reference)?);
+        out.transfers.push(result);
+    }
+    Ok(out)
 }
 
 pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
@@ -110,15 +149,16 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             seed: args.seed,
             ..TrainOptions::small(Variant::Jacobian)
         };
+        let data = pair.data()?;
         println!(
             "{}: training on {} poses ({} vertices, {} faces), {} steps",
             pair.name,
-            pair.data.train.len(),
-            pair.data.train.vertex_count(),
-            pair.data.train.face_count(),
+            data.train.len(),
+            data.train.vertex_count(),
+            data.train.face_count(),
             args.steps
         );
-        let mut trainer = Trainer::new(&pair.data, options, &dir, args.fresh, &Device::Cpu)?;
+        let mut trainer = Trainer::new(&data, options, &dir, args.fresh, &Device::Cpu)?;
         let summary = trainer.run(&RunOptions {
             eval_every: 100,
             checkpoint_every: 50,
@@ -126,22 +166,10 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             verbose: true,
         })?;
         let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
-        let held_out = pair
-            .data
-            .held_out
-            .as_ref()
-            .expect("every pair holds out poses");
         let t = Instant::now();
-        let unseen = EvalSet::new(&model, held_out, &pair.data.targets, None)?;
-        let seen = EvalSet::new(
-            &model,
-            &pair.seen_source,
-            std::slice::from_ref(&pair.seen_target),
-            None,
-        )?;
-        for (what, set) in [("held-out", &unseen), ("training", &seen)] {
-            let r = set.evaluate(&model, || {})?;
-            let (tr, floor) = (r.transfer(), r.no_transfer());
+        let set = EvalSet::new(&model, &pair.source, std::slice::from_ref(&pair.target), None)?;
+        let outcome = transfer_all(&model, &set, pair.seen)?;
+        for (what, [tr, floor]) in [("held-out", &outcome.held_out), ("training", &outcome.seen)] {
             let _ = writeln!(
                 report,
                 "| {} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} |",
@@ -154,14 +182,15 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             );
         }
         println!(
-            "{}: trained {:.0} s, evaluated in {:.0} s",
+            "{}: trained {:.0} s, {} transfers in {:.0} s",
             pair.name,
             summary.train_seconds,
+            outcome.transfers.len(),
             t.elapsed().as_secs_f64()
         );
-        picture(&model, &unseen, &dir.join("held-out.png"))?;
-        if let Some((source, target)) = &pair.sequence {
-            animation(&model, &unseen, source, target, &dir)?;
+        picture(&set, &outcome, pair.seen, &dir.join("held-out.png"))?;
+        if pair.animate {
+            animation(&set, &outcome, &pair.target, &dir)?;
         }
     }
     std::fs::create_dir_all(&out)?;
@@ -170,32 +199,24 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
     Ok(())
 }
 
-/// Held-out poses: source, reference, transfer, side view.
-fn picture(model: &PoseModel, set: &EvalSet, path: &Path) -> Result<()> {
+/// Up to four held-out poses: source, reference, transfer, side view.
+fn picture(set: &EvalSet, outcome: &Outcome, seen: fn(usize) -> bool, path: &Path) -> Result<()> {
     let t = &set.targets()[0];
-    let mut meshes = Vec::new();
-    for (i, pose) in set.source_poses().iter().enumerate().take(4) {
-        let result = model.decode(&model.extract_prepared(pose)?, t.target())?;
-        meshes.push(vec![
-            (pose.clone(), format!("source {i}"), [150, 170, 200]),
-            (
-                t.references()[i].clone(),
-                "reference".to_owned(),
-                [140, 190, 140],
-            ),
-            (result, "transfer".to_owned(), [235, 160, 90]),
-        ]);
-    }
-    let rows: Vec<Vec<Panel<'_>>> = meshes
-        .iter()
-        .map(|row| {
-            row.iter()
-                .map(|(m, l, c)| {
-                    Panel::new(m, View::Left)
-                        .with_color(*c)
-                        .with_label(l.clone())
-                })
-                .collect()
+    let rows: Vec<Vec<Panel<'_>>> = (0..set.source_poses().len())
+        .filter(|&i| !seen(i))
+        .take(4)
+        .map(|i| {
+            vec![
+                Panel::new(&set.source_poses()[i], View::Left)
+                    .with_color([150, 170, 200])
+                    .with_label(format!("source {i}")),
+                Panel::new(&t.references()[i], View::Left)
+                    .with_color([140, 190, 140])
+                    .with_label("reference"),
+                Panel::new(&outcome.transfers[i], View::Left)
+                    .with_color([235, 160, 90])
+                    .with_label("transfer"),
+            ]
         })
         .collect();
     write_grid(&rows, Orientation::Y_UP, path)?;
@@ -203,21 +224,15 @@ fn picture(model: &PoseModel, set: &EvalSet, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The whole source sequence transferred, as an animated GLB in the target's own frame.
-fn animation(
-    model: &PoseModel,
-    set: &EvalSet,
-    source: &PoseSet,
-    target: &PoseSet,
-    dir: &Path,
-) -> Result<()> {
-    let t = set.targets()[0].target();
-    let frames = source
-        .poses()
+/// Every transfer as an animated GLB in the target's own frame.
+fn animation(set: &EvalSet, outcome: &Outcome, target: &PoseSet, dir: &Path) -> Result<()> {
+    let prepared = set.targets()[0].target().prepared();
+    let frames = outcome
+        .transfers
         .iter()
-        .map(|p| model.transfer(p, t))
+        .map(|m| prepared.to_own_frame(m))
         .collect::<npr_pipeline::Result<Vec<_>>>()?;
-    let base = t.prepared().to_own_frame(t.prepared().mesh())?;
+    let base = prepared.to_own_frame(prepared.mesh())?;
     let path = dir.join(format!("{}-gallop.glb", target.name()));
     let options = MorphExportOptions {
         name: format!("{} gallop", target.name()),

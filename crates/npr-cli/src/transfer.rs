@@ -92,6 +92,7 @@ pub fn run(args: &TransferArgs) -> Result<()> {
         .into_iter()
         .flatten()
         .collect();
+    let mut used = std::collections::HashSet::new();
     for path in &args.target {
         let t = Instant::now();
         let template = open_template(path)
@@ -106,7 +107,7 @@ pub fn run(args: &TransferArgs) -> Result<()> {
             target.prepared().mesh().face_count(),
             t.elapsed().as_secs_f64()
         );
-        let stem = file_stem(path);
+        let stem = unique_stem(path, &mut used);
         for seq in &sequences {
             transfer_sequence(
                 &model,
@@ -291,6 +292,25 @@ fn load_sources(path: &Path, args: &TransferArgs) -> Result<Vec<Sequence>> {
         frames,
         frame_rate: args.fps,
     }])
+}
+
+/// The target's file stem, prefixed with its folder's name (then numbered) when another target
+/// already took it (`horse/rest.obj` and `elephant/rest.obj`).
+fn unique_stem(path: &Path, used: &mut std::collections::HashSet<String>) -> String {
+    let stem = file_stem(path);
+    let parent = path
+        .parent()
+        .and_then(|p| p.file_name())
+        .map(|p| sanitize(&p.to_string_lossy()));
+    let mut candidates = vec![stem.clone()];
+    candidates.extend(parent.map(|p| format!("{p}-{stem}")));
+    let chosen = candidates
+        .into_iter()
+        .chain((2..).map(|i| format!("{stem}-{i}")))
+        .find(|c| !used.contains(c))
+        .expect("an unused name exists");
+    used.insert(chosen.clone());
+    chosen
 }
 
 fn file_stem(path: &Path) -> String {
