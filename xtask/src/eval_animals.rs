@@ -118,9 +118,16 @@ fn transfer_all(model: &PoseModel, set: &EvalSet, seen: fn(usize) -> bool) -> Re
     for (i, pose) in set.source_poses().iter().enumerate() {
         let result = model.decode(&model.extract_prepared(pose)?, t.target())?;
         let reference = &t.references()[i];
-        let group = if seen(i) { &mut out.seen } else { &mut out.held_out };
+        let group = if seen(i) {
+            &mut out.seen
+        } else {
+            &mut out.held_out
+        };
         group[0].push(&VertexErrors::between(&result, reference)?);
-        group[1].push(&VertexErrors::between(t.target().prepared().mesh(), reference)?);
+        group[1].push(&VertexErrors::between(
+            t.target().prepared().mesh(),
+            reference,
+        )?);
         out.transfers.push(result);
     }
     Ok(out)
@@ -167,7 +174,12 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
         })?;
         let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
         let t = Instant::now();
-        let set = EvalSet::new(&model, &pair.source, std::slice::from_ref(&pair.target), None)?;
+        let set = EvalSet::new(
+            &model,
+            &pair.source,
+            std::slice::from_ref(&pair.target),
+            None,
+        )?;
         let outcome = transfer_all(&model, &set, pair.seen)?;
         for (what, [tr, floor]) in [("held-out", &outcome.held_out), ("training", &outcome.seen)] {
             let _ = writeln!(

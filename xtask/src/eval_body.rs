@@ -227,11 +227,8 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
 
 /// The markdown table: PMD and distances per method, over close, wide and all identities.
 fn table(r: &Results) -> String {
-    let groups: [(&str, Box<dyn Fn(&IdentityRow) -> bool>); 3] = [
-        ("close", Box::new(|i: &IdentityRow| i.spread < 0.1)),
-        ("wide", Box::new(|i: &IdentityRow| i.spread >= 0.1)),
-        ("all", Box::new(|_: &IdentityRow| true)),
-    ];
+    type Keep = fn(&IdentityRow) -> bool;
+    let groups: [Keep; 3] = [|i| i.spread < 0.1, |i| i.spread >= 0.1, |_| true];
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -246,7 +243,7 @@ fn table(r: &Results) -> String {
     for (name, pick) in methods {
         let sums: Vec<ErrorSummary> = groups
             .iter()
-            .map(|(_, keep)| {
+            .map(|keep| {
                 let mut sum = ErrorSummary::default();
                 for row in r.identities.iter().filter(|i| keep(i)) {
                     sum.merge(pick(row));
