@@ -3,7 +3,7 @@
 //! elephant's gallop as an animated glTF.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
@@ -13,9 +13,10 @@ use npr_data::{DataPaths, PoseSet, sumner};
 use npr_eval::{ErrorSummary, VertexErrors};
 use npr_geom::io::gltf::{MorphExportOptions, write_morph_animation};
 use npr_pipeline::{EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant};
-use npr_render::{Orientation, Panel, View};
+use npr_render::View;
 
-use crate::pictures::write_grid;
+use crate::eval_body::EvalRunArgs;
+use crate::pictures::{Row, write_rows};
 use crate::workspace_root;
 
 /// Options of `cargo xtask eval-animals`.
@@ -24,18 +25,8 @@ pub struct EvalAnimalsArgs {
     /// Training steps per source animal (small configuration, Jacobian variant).
     #[arg(long, default_value_t = 400)]
     steps: u64,
-    /// Seed of the trainings.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Output folder.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Retrain instead of resuming / reusing finished trainings.
-    #[arg(long)]
-    fresh: bool,
-    /// No progress bars.
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    run: EvalRunArgs,
 }
 
 /// A source animal: its poses with the references on the target, and which are trained on.
@@ -143,6 +134,7 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
         );
     }
     let out = args
+        .run
         .out
         .clone()
         .unwrap_or_else(|| workspace_root().join("target/eval-animals"));
@@ -153,7 +145,7 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
         let dir = out.join(pair.name);
         let options = TrainOptions {
             steps: args.steps,
-            seed: args.seed,
+            seed: args.run.seed,
             ..TrainOptions::small(Variant::Jacobian)
         };
         let data = pair.data()?;
@@ -165,11 +157,11 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             data.train.face_count(),
             args.steps
         );
-        let mut trainer = Trainer::new(&data, options, &dir, args.fresh, &Device::Cpu)?;
+        let mut trainer = Trainer::new(&data, options, &dir, args.run.fresh, &Device::Cpu)?;
         let summary = trainer.run(&RunOptions {
             eval_every: 100,
             checkpoint_every: 50,
-            progress: !args.quiet,
+            progress: !args.run.quiet,
             verbose: true,
         })?;
         let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
@@ -214,24 +206,30 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
 /// Up to four held-out poses: source, reference, transfer, side view.
 fn picture(set: &EvalSet, outcome: &Outcome, seen: fn(usize) -> bool, path: &Path) -> Result<()> {
     let t = &set.targets()[0];
-    let rows: Vec<Vec<Panel<'_>>> = (0..set.source_poses().len())
+    let rows: Vec<Row> = (0..set.source_poses().len())
         .filter(|&i| !seen(i))
         .take(4)
         .map(|i| {
             vec![
-                Panel::new(&set.source_poses()[i], View::Left)
-                    .with_color([150, 170, 200])
-                    .with_label(format!("source {i}")),
-                Panel::new(&t.references()[i], View::Left)
-                    .with_color([140, 190, 140])
-                    .with_label("reference"),
-                Panel::new(&outcome.transfers[i], View::Left)
-                    .with_color([235, 160, 90])
-                    .with_label("transfer"),
+                (
+                    set.source_poses()[i].clone(),
+                    format!("source {i}"),
+                    [150, 170, 200],
+                ),
+                (
+                    t.references()[i].clone(),
+                    "reference".into(),
+                    [140, 190, 140],
+                ),
+                (
+                    outcome.transfers[i].clone(),
+                    "transfer".into(),
+                    [235, 160, 90],
+                ),
             ]
         })
         .collect();
-    write_grid(&rows, Orientation::Y_UP, path)?;
+    write_rows(&rows, View::Left, path)?;
     println!("picture: {}", path.display());
     Ok(())
 }

@@ -13,10 +13,10 @@ use npr_eval::ErrorSummary;
 use npr_pipeline::{
     EvalReport, EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
 };
-use npr_render::{Orientation, Panel, View};
+use npr_render::View;
 use serde::{Deserialize, Serialize};
 
-use crate::pictures::write_grid;
+use crate::pictures::{Row, write_rows};
 use crate::workspace_root;
 
 /// Options of `cargo xtask eval-body`.
@@ -32,18 +32,25 @@ pub struct EvalBodyArgs {
     /// Test poses evaluated per identity (the first N of the 300; 0: all).
     #[arg(long, default_value_t = 30)]
     test_poses: usize,
-    /// Seed of both trainings.
+    #[command(flatten)]
+    run: EvalRunArgs,
+}
+
+/// Options shared by the evaluation drivers.
+#[derive(Args, Debug)]
+pub struct EvalRunArgs {
+    /// Seed of the trainings.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Output folder (models, logs, results.json, report.md, grid.png).
+    pub seed: u64,
+    /// Output folder (default target/eval-body or target/eval-animals).
     #[arg(long)]
-    out: Option<PathBuf>,
+    pub out: Option<PathBuf>,
     /// Retrain from scratch instead of resuming / reusing finished trainings.
     #[arg(long)]
-    fresh: bool,
+    pub fresh: bool,
     /// No progress bars.
     #[arg(long)]
-    quiet: bool,
+    pub quiet: bool,
 }
 
 #[derive(Deserialize)]
@@ -100,6 +107,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     let index: BenchmarkIndex = serde_json::from_str(&std::fs::read_to_string(&index_path)?)
         .with_context(|| format!("{}: not a benchmark index", index_path.display()))?;
     let out = args
+        .run
         .out
         .clone()
         .unwrap_or_else(|| root.join("target/eval-body"));
@@ -148,7 +156,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     for (k, variant) in Variant::ALL.into_iter().enumerate() {
         let options = TrainOptions {
             steps: args.steps,
-            seed: args.seed,
+            seed: args.run.seed,
             ..TrainOptions::small(variant)
         };
         let dir = out.join(variant.name());
@@ -157,18 +165,18 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             args.steps,
             dir.display()
         );
-        let mut trainer = Trainer::new(&data, options, &dir, args.fresh, &Device::Cpu)?;
+        let mut trainer = Trainer::new(&data, options, &dir, args.run.fresh, &Device::Cpu)?;
         let summary = trainer.run(&RunOptions {
             eval_every: 250,
             checkpoint_every: 100,
-            progress: !args.quiet,
+            progress: !args.run.quiet,
             verbose: true,
         })?;
         train_seconds[k] = summary.train_seconds;
         let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
         let t = Instant::now();
         let set = EvalSet::new(&model, &test_source, &targets, Some(&picked))?;
-        let bar = if args.quiet {
+        let bar = if args.run.quiet {
             indicatif::ProgressBar::hidden()
         } else {
             indicatif::ProgressBar::new(poses as u64)
@@ -290,7 +298,7 @@ fn picture(models: &[(PoseModel, EvalSet)], path: &Path) -> Result<()> {
         .filter(|&i| i < n)
         .collect();
     let poses = [0usize, 1];
-    let mut meshes = Vec::new();
+    let mut meshes: Vec<Row> = Vec::new();
     for &t in &rows_of {
         let mut row = Vec::new();
         for &p in &poses {
@@ -313,17 +321,5 @@ fn picture(models: &[(PoseModel, EvalSet)], path: &Path) -> Result<()> {
         }
         meshes.push(row);
     }
-    let rows: Vec<Vec<Panel<'_>>> = meshes
-        .iter()
-        .map(|row| {
-            row.iter()
-                .map(|(m, label, color)| {
-                    Panel::new(m, View::Front)
-                        .with_color(*color)
-                        .with_label(label.clone())
-                })
-                .collect()
-        })
-        .collect();
-    write_grid(&rows, Orientation::Y_UP, path)
+    write_rows(&meshes, View::Front, path)
 }

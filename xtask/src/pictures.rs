@@ -20,23 +20,28 @@ pub fn transfer_grid(model: &PoseModel, data: &TrainData, path: &Path) -> Result
     };
     let shown: Vec<usize> = (0..held_out.len().min(4)).collect();
     let set = EvalSet::new(model, held_out, &data.targets, Some(&shown))?;
-    let meshes = decoded_rows(model, &set)?;
-    let rows: Vec<Vec<Panel<'_>>> = meshes
+    write_rows(&decoded_rows(model, &set)?, View::Front, path)
+}
+
+/// A row of captioned, coloured meshes.
+pub type Row = Vec<(TriMesh, String, [u8; 3])>;
+
+/// Renders rows of meshes seen from `view` (Y up, each row framed together) to `path`.
+pub fn write_rows(rows: &[Row], view: View, path: &Path) -> Result<()> {
+    let panels: Vec<Vec<Panel<'_>>> = rows
         .iter()
         .map(|row| {
             row.iter()
                 .map(|(mesh, label, color)| {
-                    Panel::new(mesh, View::Front)
+                    Panel::new(mesh, view)
                         .with_color(*color)
                         .with_label(label.clone())
                 })
                 .collect()
         })
         .collect();
-    write_grid(&rows, Orientation::Y_UP, path)
+    write_grid(&panels, Orientation::Y_UP, path)
 }
-
-type Row = Vec<(TriMesh, String, [u8; 3])>;
 
 fn decoded_rows(model: &PoseModel, set: &EvalSet) -> Result<Vec<Row>> {
     set.source_poses()
