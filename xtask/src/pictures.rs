@@ -75,7 +75,7 @@ fn decoded_rows(model: &PoseModel, set: &EvalSet) -> Result<Vec<Row>> {
 }
 
 /// Renders panel rows (each row framed together) to `path`.
-pub fn write_grid(rows: &[Vec<Panel<'_>>], orientation: Orientation, path: &Path) -> Result<()> {
+fn write_grid(rows: &[Vec<Panel<'_>>], orientation: Orientation, path: &Path) -> Result<()> {
     let mut options = GridOptions {
         framing: Framing::PerRow,
         orientation,
