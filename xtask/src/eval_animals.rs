@@ -243,9 +243,9 @@ fn animation(set: &EvalSet, outcome: &Outcome, target: &PoseSet, dir: &Path) -> 
         .map(|m| prepared.to_own_frame(m))
         .collect::<npr_pipeline::Result<Vec<_>>>()?;
     let base = prepared.to_own_frame(prepared.mesh())?;
-    let path = dir.join(format!("{}-gallop.glb", target.name()));
+    let path = dir.join(format!("{}.glb", target.name()));
     let options = MorphExportOptions {
-        name: format!("{} gallop", target.name()),
+        name: target.name().to_owned(),
         frame_rate: 24.0,
         ..MorphExportOptions::default()
     };
