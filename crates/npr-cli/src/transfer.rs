@@ -6,11 +6,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
-use npr_data::PoseSet;
 use npr_geom::TriMesh;
 use npr_geom::io::gltf::{GltfAsset, MorphExportOptions, write_morph_animation};
 use npr_geom::io::obj::{read_obj, write_obj};
-use npr_pipeline::{PoseModel, TargetTemplate, open_template};
+use npr_pipeline::{PoseModel, PoseSetSource, TargetTemplate, input_stem, open_template};
 use npr_render::{Framing, GridOptions, Orientation, Panel, View, render_grid, write_png};
 
 use crate::ensure_dir;
@@ -274,10 +273,8 @@ fn load_sources(path: &Path, args: &TransferArgs) -> Result<Vec<Sequence>> {
             .iter()
             .map(|f| read_obj(f).map_err(anyhow::Error::from))
             .collect::<Result<Vec<_>>>()?
-    } else if lower.ends_with(".poseset.gz") {
-        PoseSet::read_cache_gz(path)?.into_parts().1
-    } else if lower.ends_with(".poseset") {
-        PoseSet::read_cache(path)?.into_parts().1
+    } else if lower.ends_with(".poseset.gz") || lower.ends_with(".poseset") {
+        PoseSetSource::default().open(path)?.into_parts().1
     } else if lower.ends_with(".obj") {
         vec![read_obj(path)?]
     } else {
@@ -314,20 +311,7 @@ fn unique_stem(path: &Path, used: &mut std::collections::HashSet<String>) -> Str
 }
 
 fn file_stem(path: &Path) -> String {
-    let name = path
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "input".into());
-    let name = name
-        .trim_end_matches(".gz")
-        .trim_end_matches(".poseset")
-        .to_owned();
-    sanitize(
-        Path::new(&name)
-            .file_stem()
-            .map_or(name.clone(), |s| s.to_string_lossy().into_owned())
-            .as_str(),
-    )
+    sanitize(&input_stem(path))
 }
 
 /// A pose's file stem from its mesh name (a path, or `file#clip=…@t=…` for glTF frames).

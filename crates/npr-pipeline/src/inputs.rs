@@ -32,10 +32,7 @@ impl PoseSetSource {
     /// template and its poses, in natural name order) or a glTF/GLB with animation clips (the
     /// bind pose as template, every clip sampled).
     pub fn open(&self, path: &Path) -> Result<PoseSet> {
-        let name = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().trim_end_matches(".poseset").to_owned())
-            .unwrap_or_else(|| "poses".into());
+        let name = input_stem(path);
         let lower = path.to_string_lossy().to_ascii_lowercase();
         if path.is_dir() {
             Ok(PoseSet::from_obj_folder(name, path, &self.obj_template)?)
@@ -74,6 +71,26 @@ impl PoseSetSource {
     }
 }
 
+/// The name an input file or folder gives its poses: the file name without `.gz`, `.poseset`
+/// or its extension (`walk.poseset.gz` → `walk`, `Fox.glb` → `Fox`, `poses/` → `poses`).
+pub fn input_stem(path: &Path) -> String {
+    let Some(name) = path.file_name().map(|s| s.to_string_lossy().into_owned()) else {
+        return "poses".into();
+    };
+    let lower = name.to_ascii_lowercase();
+    let cut = [".poseset.gz", ".poseset"]
+        .iter()
+        .find(|ext| lower.ends_with(*ext))
+        .map(|ext| name.len() - ext.len());
+    match cut {
+        Some(cut) => name[..cut].to_owned(),
+        None if path.is_dir() => name,
+        None => Path::new(&name)
+            .file_stem()
+            .map_or(name.clone(), |s| s.to_string_lossy().into_owned()),
+    }
+}
+
 /// Reads a template mesh: an OBJ, the rest (bind) pose of a glTF/GLB, or the template of a
 /// `.poseset(.gz)` cache.
 pub fn open_template(path: &Path) -> Result<TriMesh> {
@@ -95,5 +112,22 @@ pub fn open_template(path: &Path) -> Result<TriMesh> {
                 path.display()
             ),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn input_stems_drop_cache_and_mesh_extensions() {
+        for (path, stem) in [
+            ("a/walk.poseset.gz", "walk"),
+            ("walk.POSESET", "walk"),
+            ("Fox.glb", "Fox"),
+            ("pose.1.obj", "pose.1"),
+        ] {
+            assert_eq!(input_stem(Path::new(path)), stem, "{path}");
+        }
     }
 }

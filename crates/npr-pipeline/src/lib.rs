@@ -28,7 +28,7 @@ pub use adam::{Adam, AdamConfig};
 pub use atomic::{recover_dir, write_dir_atomically};
 pub use error::{PipelineError, Result};
 pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
-pub use inputs::{PoseSetSource, open_template};
+pub use inputs::{PoseSetSource, input_stem, open_template};
 pub use model::{MODEL_FORMAT, PoseModel};
 pub use prepared::PreparedMesh;
 pub use target::TargetTemplate;
