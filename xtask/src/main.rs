@@ -33,8 +33,9 @@ enum Task {
     /// unpack its CC0 MakeHuman body assets into target/anny/ for npr-data.
     FetchData,
     /// Generate the seeded anny body benchmark (default identity in 300 training poses, 40 test
-    /// identities in 300 test poses with ground truth) as npr-data pose caches; with --assets,
-    /// regenerate the small embedded subset in assets/body/ instead.
+    /// identities in 300 test poses and in 30 out-of-distribution poses of the wide sampler,
+    /// with ground truth) as npr-data pose caches; with --assets, regenerate the small embedded
+    /// subset in assets/body/ instead.
     MakeBodyBenchmark {
         /// Output folder (default target/body-benchmark/, or target/body-benchmark-reduced/).
         #[arg(long)]
@@ -42,8 +43,8 @@ enum Task {
         /// Use the 1229-vertex topology notoes_collapse10pc instead of the 13380-vertex body.
         #[arg(long)]
         reduced: bool,
-        /// Write the embedded default (reduced, 64 training poses, 2 test identities × 16
-        /// poses) into assets/body/.
+        /// Write the embedded default (reduced, 64 training poses, 2 test identities × 16 test
+        /// poses and × 16 out-of-distribution poses) into assets/body/.
         #[arg(long)]
         assets: bool,
     },

@@ -11,6 +11,8 @@
 //! | `test-source.poseset.gz` | default identity at rest | the first [`TEST_POSES`] test poses |
 //! | `test-00.poseset.gz` | test identity 00 (close) at rest | the same test poses (ground truth) |
 //! | `test-10.poseset.gz` | test identity 10 (first wide one) at rest | the same test poses |
+//! | `ood-source.poseset.gz` | default identity at rest | the first [`OOD_POSES`] out-of-distribution poses ([`SamplerKind::Wide`](crate::anny::SamplerKind::Wide)) |
+//! | `ood-00.poseset.gz`, `ood-10.poseset.gz` | test identities 00 and 10 at rest | the same out-of-distribution poses (ground truth) |
 //!
 //! `identities.json` lists the seeds and the two identities' parameters.
 //! `cargo xtask make-body-benchmark --assets` regenerates it all.
@@ -19,14 +21,18 @@ use std::path::{Path, PathBuf};
 
 use npr_geom::DVec3;
 
-use crate::anny::AnnyModel;
-use crate::anny::benchmark::{BenchmarkConfig, Resolution, WrittenFile, test_stem};
+use crate::anny::benchmark::{
+    BenchmarkConfig, BenchmarkPoses, Resolution, WrittenFile, ood_stem, test_stem,
+};
+use crate::anny::{AnnyModel, SamplerKind};
 use crate::{DataError, PoseSet, Result};
 
 /// Training poses stored.
 pub const TRAIN_POSES: usize = 64;
 /// Test poses stored per identity.
 pub const TEST_POSES: usize = 16;
+/// Out-of-distribution poses stored per identity.
+pub const OOD_POSES: usize = 16;
 /// Test identities stored (indices into the benchmark's 40).
 pub const TEST_IDENTITIES: [usize; 2] = [0, 10];
 
@@ -39,6 +45,12 @@ pub struct EmbeddedBody {
     pub test_source: PoseSet,
     /// For each of [`TEST_IDENTITIES`]: the identity at rest and in the same test poses.
     pub tests: Vec<PoseSet>,
+    /// Default identity in the [`OOD_POSES`] out-of-distribution poses (wider joint ranges,
+    /// uniform angles: poses the model never trained on).
+    pub ood_source: PoseSet,
+    /// For each of [`TEST_IDENTITIES`]: the identity at rest and in the same
+    /// out-of-distribution poses (the ground truth of transferring `ood_source`).
+    pub ood_tests: Vec<PoseSet>,
 }
 
 /// `assets/body/` of the workspace.
@@ -69,13 +81,18 @@ pub fn load_from(dir: &Path) -> Result<EmbeddedBody> {
         }
         PoseSet::read_cache_gz(path)
     };
+    let identities = |stem: fn(usize) -> String| {
+        TEST_IDENTITIES
+            .iter()
+            .map(|&i| read(&stem(i)))
+            .collect::<Result<_>>()
+    };
     Ok(EmbeddedBody {
         train: read("train")?,
         test_source: read("test-source")?,
-        tests: TEST_IDENTITIES
-            .iter()
-            .map(|&i| read(&test_stem(i)))
-            .collect::<Result<_>>()?,
+        tests: identities(test_stem)?,
+        ood_source: read("ood-source")?,
+        ood_tests: identities(ood_stem)?,
     })
 }
 
@@ -103,27 +120,24 @@ pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFi
     let config = BenchmarkConfig {
         train_poses: TRAIN_POSES,
         test_poses: TEST_POSES,
+        ood_poses: OOD_POSES,
         reduced: true,
         ..BenchmarkConfig::default()
     };
     let resolution = Resolution::of(model, &config)?;
-    let train = config.train_rotations(model)?;
-    let test = config.test_rotations(model)?;
+    let poses = BenchmarkPoses::new(model, &config)?;
     let identities = config.identities();
-    let default = crate::anny::MacroParams::default();
-    let mut jobs = vec![
-        ("train".to_owned(), default, &train),
-        ("test-source".to_owned(), default, &test),
-    ];
-    for &i in &TEST_IDENTITIES {
-        jobs.push((test_stem(i), identities[i], &test));
-    }
+    let tests: Vec<_> = TEST_IDENTITIES
+        .iter()
+        .map(|&i| (i, identities[i]))
+        .collect();
     let mut out = Vec::new();
     let ids: Vec<_> = TEST_IDENTITIES
         .iter()
         .map(|&i| {
             serde_json::json!({
                 "file": format!("{}.poseset.gz", test_stem(i)),
+                "ood_file": format!("{}.poseset.gz", ood_stem(i)),
                 "benchmark_index": i,
                 "params": crate::anny::benchmark::params_json(&identities[i]),
             })
@@ -132,14 +146,19 @@ pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFi
     let manifest = dir.join("identities.json");
     let json = serde_json::to_string_pretty(&serde_json::json!({
         "source": "anny 0.6.2 wheel, MakeHuman/MPFB2 assets (CC0 1.0); cargo xtask make-body-benchmark --assets",
-        "seeds": {"train": config.train_seed, "test": config.test_seed, "identities": config.identity_seed},
+        "seeds": {
+            "train": config.train_seed, "test": config.test_seed,
+            "identities": config.identity_seed, "ood": config.ood_seed,
+        },
+        "ood_source": "ood-source.poseset.gz",
+        "ood_sampler": SamplerKind::Wide.description(),
         "test_identities": ids,
     }))
     .expect("JSON values serialize");
     std::fs::write(&manifest, json).map_err(DataError::io(&manifest))?;
-    for (stem, params, poses) in jobs {
-        let set = rounded(&resolution.posed_set(model, &stem, &params, poses)?)?;
-        let path = gz_path(dir, &stem);
+    for spec in poses.sets(&tests) {
+        let set = rounded(&resolution.posed_set(model, &spec.stem, &spec.params, spec.poses)?)?;
+        let path = gz_path(dir, &spec.stem);
         set.write_cache_gz(&path)?;
         let bytes = std::fs::metadata(&path)
             .map_err(DataError::io(&path))?

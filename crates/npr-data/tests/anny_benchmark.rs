@@ -83,12 +83,14 @@ fn small_benchmark_is_seeded_and_complete() {
         test_poses: 2,
         close: 1,
         wide: 1,
+        ood_poses: 2,
         reduced: true,
         ..BenchmarkConfig::default()
     };
     let dir = tempfile::tempdir().unwrap();
     let report = make_benchmark(m, &config, dir.path()).unwrap();
-    assert_eq!((report.vertices, report.files.len()), (1229, 5));
+    // train, test-source, ood-source, test-00, ood-00, test-01, ood-01, benchmark.json
+    assert_eq!((report.vertices, report.files.len()), (1229, 8));
     let train = PoseSet::read_cache(file_path(dir.path(), "train")).unwrap();
     let source = PoseSet::read_cache(file_path(dir.path(), "test-source")).unwrap();
     let t0 = PoseSet::read_cache(file_path(dir.path(), "test-00")).unwrap();
@@ -101,10 +103,25 @@ fn small_benchmark_is_seeded_and_complete() {
     assert_ne!(train.poses()[0].positions(), source.poses()[0].positions());
     assert_ne!(t0.template().positions(), t1.template().positions());
     assert_eq!(train.template().faces(), t1.template().faces());
+    // The out-of-distribution files: the same identities in other poses.
+    let ood = PoseSet::read_cache(file_path(dir.path(), "ood-source")).unwrap();
+    let o1 = PoseSet::read_cache(file_path(dir.path(), "ood-01")).unwrap();
+    assert_eq!((ood.len(), o1.len()), (2, 2));
+    assert_eq!(ood.template().positions(), source.template().positions());
+    assert_eq!(o1.template().positions(), t1.template().positions());
+    assert_ne!(ood.poses()[0].positions(), source.poses()[0].positions());
     // Regenerating gives the same bytes.
     let again = tempfile::tempdir().unwrap();
     make_benchmark(m, &config, again.path()).unwrap();
-    for f in ["train", "test-source", "test-00", "test-01"] {
+    for f in [
+        "train",
+        "test-source",
+        "test-00",
+        "test-01",
+        "ood-source",
+        "ood-00",
+        "ood-01",
+    ] {
         let a = std::fs::read(file_path(dir.path(), f)).unwrap();
         let b = std::fs::read(file_path(again.path(), f)).unwrap();
         assert!(a == b, "{f} differs between runs");
@@ -113,4 +130,8 @@ fn small_benchmark_is_seeded_and_complete() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("benchmark.json")).unwrap())
             .unwrap();
     assert_eq!(json["test_identities"].as_array().unwrap().len(), 2);
+    assert_eq!(json["ood_poses"], 2);
+    assert_eq!(json["ood_source"], "ood-source.poseset");
+    assert_eq!(json["test_identities"][1]["ood_file"], "ood-01.poseset");
+    assert_eq!(json["seeds"]["ood"], config.ood_seed);
 }

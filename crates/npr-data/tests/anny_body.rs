@@ -1,7 +1,10 @@
 //! The anny body model; skips unless `cargo xtask fetch-data` has unpacked it in target/anny/.
 
-use npr_data::anny::pose_stats::{Regions, pose_statistics};
-use npr_data::anny::{BODY_VERTICES, IdentitySampler, MacroParams, RACES, read_target};
+use npr_data::anny::benchmark::Resolution;
+use npr_data::anny::pose_stats::{Regions, joint_angle_statistics, pose_statistics};
+use npr_data::anny::{
+    BODY_VERTICES, IdentitySampler, MAIN_JOINT_LIMITS, MacroParams, RACES, SamplerKind, read_target,
+};
 
 mod common;
 use common::model;
@@ -149,6 +152,39 @@ fn pose_statistics_of_plausible_poses() {
     assert!(s.edge_mean < 0.05 && s.edge_above_one < 0.002, "{s:?}");
     let rest = pose_statistics(set.template(), &[set.template().clone()], &regions).unwrap();
     assert_eq!((rest.edge_max, rest.inside_max), (0.0, 0.0));
+}
+
+#[test]
+fn wide_poses_are_plausible_and_out_of_distribution() {
+    let Some(m) = model() else { return };
+    // 20 poses here (debug build); `cargo run --release -p npr-data --example body_poses`
+    // measures 300 of each sampler (docs/data.md).
+    let (poses, rejected) = m.plausible_poses(SamplerKind::Wide, 13, 20).unwrap();
+    let (again, _) = m.plausible_poses(SamplerKind::Wide, 13, 20).unwrap();
+    assert_eq!(poses, again);
+    let (main, _) = m.plausible_poses(SamplerKind::Main, 13, 20).unwrap();
+    eprintln!("wide: 20 kept, {rejected} rejected");
+    let set = Resolution::Full
+        .posed_set(m, "wide", &MacroParams::default(), &poses)
+        .unwrap();
+    let regions = Regions::new(m.rig(), m.weights());
+    let s = pose_statistics(set.template(), set.poses(), &regions).unwrap();
+    eprintln!("{s:?}");
+    // The rejection keeps forearms and hands out of the torso and out of the rest of the body.
+    assert_eq!((s.poses_penetrating, s.poses_penetrating_body), (0.0, 0.0));
+    let rest = set.template().bounding_box().diagonal();
+    for pose in set.poses() {
+        let d = pose.bounding_box().diagonal();
+        assert!(d > 0.5 * rest && d < 1.5 * rest, "{d} vs {rest}");
+    }
+    let wide = joint_angle_statistics(m.rig(), &MAIN_JOINT_LIMITS, &poses).unwrap();
+    let narrow = joint_angle_statistics(m.rig(), &MAIN_JOINT_LIMITS, &main).unwrap();
+    eprintln!(
+        "mean joint angle: main {:.1}°, wide {:.1}°",
+        narrow.mean, wide.mean
+    );
+    assert!(wide.mean > 1.5 * narrow.mean);
+    assert_eq!(wide.poses_outside, 1.0);
 }
 
 #[test]

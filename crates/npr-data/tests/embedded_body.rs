@@ -1,6 +1,12 @@
-//! The committed body subset in assets/body/ (no network, no anny wheel needed).
+//! The committed body subset in assets/body/ (no network, no anny wheel needed, except for the
+//! regeneration check).
 
-use npr_data::embedded::{TEST_IDENTITIES, TEST_POSES, TRAIN_POSES, default_body};
+use npr_data::anny::MacroParams;
+use npr_data::anny::benchmark::{BenchmarkConfig, Resolution};
+use npr_data::embedded::{OOD_POSES, TEST_IDENTITIES, TEST_POSES, TRAIN_POSES, default_body};
+
+mod common;
+use common::model;
 
 #[test]
 fn embedded_body_loads() {
@@ -13,6 +19,20 @@ fn embedded_body_loads() {
     for set in [&body.test_source].into_iter().chain(&body.tests) {
         assert_eq!(set.len(), TEST_POSES);
         assert_eq!(set.template().faces(), faces);
+    }
+    assert_eq!(body.ood_tests.len(), TEST_IDENTITIES.len());
+    for set in [&body.ood_source].into_iter().chain(&body.ood_tests) {
+        assert_eq!(set.len(), OOD_POSES);
+        assert_eq!(set.template().faces(), faces);
+    }
+    // The out-of-distribution sets: the same identities at rest, in other poses.
+    assert_eq!(
+        body.ood_source.template().positions(),
+        body.train.template().positions()
+    );
+    for (ood, test) in body.ood_tests.iter().zip(&body.tests) {
+        assert_eq!(ood.template().positions(), test.template().positions());
+        assert_ne!(ood.poses()[0].positions(), test.poses()[0].positions());
     }
     assert_eq!(
         body.train.template().positions(),
@@ -30,4 +50,38 @@ fn embedded_body_loads() {
     // A human-sized body in decimetres (y up).
     let h = body.train.template().bounding_box().extent().y;
     assert!(h > 15.0 && h < 18.0, "{h}");
+}
+
+/// The committed test and out-of-distribution poses are what the samplers draw today (so the
+/// main sampler is unchanged); skips unless `cargo xtask fetch-data` has run.
+#[test]
+fn embedded_poses_match_the_samplers() {
+    let Some(m) = model() else { return };
+    let body = default_body().unwrap();
+    let config = BenchmarkConfig {
+        test_poses: TEST_POSES,
+        ood_poses: OOD_POSES,
+        reduced: true,
+        ..BenchmarkConfig::default()
+    };
+    let resolution = Resolution::of(m, &config).unwrap();
+    let default = MacroParams::default();
+    for (committed, rotations) in [
+        (&body.test_source, config.test_rotations(m).unwrap()),
+        (&body.ood_source, config.ood_rotations(m).unwrap()),
+    ] {
+        let fresh = resolution
+            .posed_set(m, "fresh", &default, &rotations)
+            .unwrap();
+        for (a, b) in committed.poses().iter().zip(fresh.poses()) {
+            // The committed positions are rounded to f32 (relative error ≤ 6e-8).
+            let worst = a
+                .positions()
+                .iter()
+                .zip(b.positions())
+                .map(|(p, q)| (*p - *q).abs().max_element() / (1.0 + q.abs().max_element()))
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-7, "{}: {worst:e}", a.name());
+        }
+    }
 }

@@ -11,6 +11,10 @@
 //!   `test_poses` poses: the ground truth of transferring `test-source` pose `i` to identity
 //!   `NN` is its pose `i`. Identities `00..close` are drawn with [`CLOSE_SIGMA`], the next
 //!   `wide` with [`WIDE_SIGMA`], from `identity_seed` ([`IdentitySampler`]).
+//! - `ood-source.poseset`: the default identity in `ood_poses` out-of-distribution poses of
+//!   [`SamplerKind::Wide`] (wider ranges, uniform angles) drawn with `ood_seed`
+//! - `ood-NN.poseset`: test identity `NN` at rest and in the same out-of-distribution poses
+//!   (ground truth of `ood-source`, as `test-NN` is of `test-source`)
 //! - `benchmark.json`: the configuration, resolution, counts and every identity's parameters
 //!
 //! Every file is an npr-data pose cache ([`PoseSet::write_cache`]); all files share one face
@@ -26,6 +30,7 @@ use rayon::prelude::*;
 use super::identity_sampler::{CLOSE_SIGMA, IdentitySampler, WIDE_SIGMA};
 use super::macros::MacroParams;
 use super::model::{AnnyModel, BODY_VERTICES};
+use super::pose_sampler::SamplerKind;
 use super::retopology::{REDUCED_TOPOLOGY, Retopology};
 use super::rig::Joints;
 use crate::{DataError, PoseSet, Result};
@@ -50,6 +55,10 @@ pub struct BenchmarkConfig {
     pub test_seed: u64,
     /// Seed of the test identities.
     pub identity_seed: u64,
+    /// Out-of-distribution poses ([`SamplerKind::Wide`]), shared by every test identity (30).
+    pub ood_poses: usize,
+    /// Seed of the out-of-distribution poses.
+    pub ood_seed: u64,
     /// Use the 1229-vertex [`REDUCED_TOPOLOGY`] instead of the full body.
     pub reduced: bool,
 }
@@ -64,6 +73,8 @@ impl Default for BenchmarkConfig {
             train_seed: 0x7261_696e,
             test_seed: 0x7465_7374,
             identity_seed: 0x6964_656e,
+            ood_poses: 30,
+            ood_seed: 0x7769_6465,
             reduced: false,
         }
     }
@@ -75,14 +86,89 @@ impl BenchmarkConfig {
         IdentitySampler::new(self.identity_seed).test_identities(self.close, self.wide)
     }
 
-    /// The training poses (local rotations, [`AnnyModel::plausible_poses`]).
+    /// The training poses (local rotations, [`AnnyModel::plausible_poses`] of
+    /// [`SamplerKind::Main`]).
     pub fn train_rotations(&self, model: &AnnyModel) -> Result<Vec<Vec<DMat3>>> {
-        Ok(model.plausible_poses(self.train_seed, self.train_poses)?.0)
+        Ok(model
+            .plausible_poses(SamplerKind::Main, self.train_seed, self.train_poses)?
+            .0)
     }
 
-    /// The test poses (local rotations, [`AnnyModel::plausible_poses`]).
+    /// The test poses (local rotations, [`AnnyModel::plausible_poses`] of
+    /// [`SamplerKind::Main`]).
     pub fn test_rotations(&self, model: &AnnyModel) -> Result<Vec<Vec<DMat3>>> {
-        Ok(model.plausible_poses(self.test_seed, self.test_poses)?.0)
+        Ok(model
+            .plausible_poses(SamplerKind::Main, self.test_seed, self.test_poses)?
+            .0)
+    }
+
+    /// The out-of-distribution poses (local rotations, [`AnnyModel::plausible_poses`] of
+    /// [`SamplerKind::Wide`]).
+    pub fn ood_rotations(&self, model: &AnnyModel) -> Result<Vec<Vec<DMat3>>> {
+        Ok(model
+            .plausible_poses(SamplerKind::Wide, self.ood_seed, self.ood_poses)?
+            .0)
+    }
+}
+
+/// The three pose streams of a benchmark: `#poses` rows of `#B` local rotations each.
+#[derive(Clone, Debug)]
+pub struct BenchmarkPoses {
+    /// [`BenchmarkConfig::train_rotations`].
+    pub train: Vec<Vec<DMat3>>,
+    /// [`BenchmarkConfig::test_rotations`].
+    pub test: Vec<Vec<DMat3>>,
+    /// [`BenchmarkConfig::ood_rotations`].
+    pub ood: Vec<Vec<DMat3>>,
+}
+
+/// One pose set to generate: the identity `params` at rest and in `poses`, saved as `stem`.
+#[derive(Clone, Debug)]
+pub struct SetSpec<'a> {
+    /// File stem (`train`, `test-00`, …).
+    pub stem: String,
+    /// The identity.
+    pub params: MacroParams,
+    /// Its poses (local rotations).
+    pub poses: &'a [Vec<DMat3>],
+}
+
+impl BenchmarkPoses {
+    /// The poses of `config`.
+    pub fn new(model: &AnnyModel, config: &BenchmarkConfig) -> Result<Self> {
+        Ok(Self {
+            train: config.train_rotations(model)?,
+            test: config.test_rotations(model)?,
+            ood: config.ood_rotations(model)?,
+        })
+    }
+
+    /// The sets of a benchmark: `train`, `test-source` and `ood-source` of the default identity,
+    /// then `test-NN` and `ood-NN` for each `(NN, identity)` of `tests`.
+    pub fn sets(&self, tests: &[(usize, MacroParams)]) -> Vec<SetSpec<'_>> {
+        let default = MacroParams::default();
+        let mut out: Vec<SetSpec<'_>> = [
+            ("train", &self.train),
+            ("test-source", &self.test),
+            ("ood-source", &self.ood),
+        ]
+        .into_iter()
+        .map(|(stem, poses)| SetSpec {
+            stem: stem.into(),
+            params: default,
+            poses,
+        })
+        .collect();
+        for &(i, params) in tests {
+            for (stem, poses) in [(test_stem(i), &self.test), (ood_stem(i), &self.ood)] {
+                out.push(SetSpec {
+                    stem,
+                    params,
+                    poses,
+                });
+            }
+        }
+        out
     }
 }
 
@@ -169,9 +255,14 @@ pub fn file_path(dir: &Path, stem: &str) -> PathBuf {
     dir.join(format!("{stem}.{EXTENSION}"))
 }
 
-/// Stem of test identity `i`.
+/// Stem of test identity `i` in the test poses.
 pub fn test_stem(i: usize) -> String {
     format!("test-{i:02}")
+}
+
+/// Stem of test identity `i` in the out-of-distribution poses.
+pub fn ood_stem(i: usize) -> String {
+    format!("ood-{i:02}")
 }
 
 /// Generates the benchmark of `config` into `out` (created if needed); identities are
@@ -184,25 +275,15 @@ pub fn make_benchmark(
     let start = Instant::now();
     std::fs::create_dir_all(out).map_err(DataError::io(out))?;
     let resolution = Resolution::of(model, config)?;
-    let train = config.train_rotations(model)?;
-    let test = config.test_rotations(model)?;
+    let poses = BenchmarkPoses::new(model, config)?;
     let identities = config.identities();
-    let default = MacroParams::default();
-    let mut jobs: Vec<(String, MacroParams, &[Vec<DMat3>])> = vec![
-        ("train".into(), default, &train),
-        ("test-source".into(), default, &test),
-    ];
-    jobs.extend(
-        identities
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (test_stem(i), *p, test.as_slice())),
-    );
-    let written = jobs
+    let tests: Vec<(usize, MacroParams)> = identities.iter().copied().enumerate().collect();
+    let written = poses
+        .sets(&tests)
         .par_iter()
-        .map(|(stem, params, poses)| {
-            let set = resolution.posed_set(model, stem, params, poses)?;
-            let path = file_path(out, stem);
+        .map(|spec| {
+            let set = resolution.posed_set(model, &spec.stem, &spec.params, spec.poses)?;
+            let path = file_path(out, &spec.stem);
             set.write_cache(&path)?;
             Ok((set.vertex_count(), set.face_count(), file_info(path)?))
         })
@@ -247,6 +328,7 @@ fn manifest_json(
         .map(|(i, p)| {
             serde_json::json!({
                 "file": format!("{}.{EXTENSION}", test_stem(i)),
+                "ood_file": format!("{}.{EXTENSION}", ood_stem(i)),
                 "spread": if i < config.close { CLOSE_SIGMA } else { WIDE_SIGMA },
                 "params": params_json(p),
             })
@@ -260,10 +342,16 @@ fn manifest_json(
         "faces": faces,
         "train_poses": config.train_poses,
         "test_poses": config.test_poses,
-        "seeds": {"train": config.train_seed, "test": config.test_seed, "identities": config.identity_seed},
+        "ood_poses": config.ood_poses,
+        "ood_sampler": SamplerKind::Wide.description(),
+        "seeds": {
+            "train": config.train_seed, "test": config.test_seed,
+            "identities": config.identity_seed, "ood": config.ood_seed,
+        },
         "default_identity": params_json(&MacroParams::default()),
         "train": format!("train.{EXTENSION}"),
         "test_source": format!("test-source.{EXTENSION}"),
+        "ood_source": format!("ood-source.{EXTENSION}"),
         "test_identities": ids,
     });
     serde_json::to_string_pretty(&v).expect("JSON values serialize")

@@ -5,8 +5,9 @@
 //!   13380), vertex groups, macro morph targets, the 163-bone default rig and its weights
 //! - [`MacroParams`]: MakeHuman's macro blending (gender, age, muscle, weight, height,
 //!   proportions, race); [`IdentitySampler`] draws seeded test identities
-//! - [`PoseSampler`]: seeded joint rotations within [`MAIN_JOINT_LIMITS`] in each bone's frame
-//!   ([`Joints`]), applied by linear blend skinning
+//! - [`PoseSampler`]: seeded joint rotations in each bone's frame ([`Joints`]), applied by
+//!   linear blend skinning: the training distribution within [`MAIN_JOINT_LIMITS`] and an
+//!   out-of-distribution one within [`WIDE_JOINT_LIMITS`] ([`SamplerKind`])
 //! - [`pose_stats`]: plausibility checks of sampled poses (edge distortion, limbs in the torso)
 //! - [`Retopology`]: the low-resolution `topology/notoes*` bodies with every morph target and
 //!   skinning weight mapped by closest-point barycentric coordinates
@@ -26,10 +27,10 @@ mod retopology;
 mod rig;
 
 pub use identity_sampler::{AGE_MIN, CLOSE_SIGMA, IdentitySampler, WIDE_SIGMA};
-pub use limits::{JointLimit, MAIN_JOINT_LIMITS};
+pub use limits::{JointLimit, MAIN_JOINT_LIMITS, WIDE_JOINT_LIMITS};
 pub use macros::{MacroParams, RACES};
 pub use model::{AnnyModel, BODY_VERTICES, Target, read_target};
-pub use pose_sampler::{MAX_INSIDE_TORSO, PoseSampler};
+pub use pose_sampler::{AngleDraw, MAX_INSIDE_TORSO, PoseSampler, SamplerKind};
 pub use retopology::{
     Alignment, ClosestPoint, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE, closest_on_triangle,
     closest_points, mean_distance, read_topology_file,

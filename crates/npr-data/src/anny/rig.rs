@@ -117,7 +117,7 @@ impl Rig {
     }
 
     /// Reads `weights.<name>.json` (`{"weights": {bone: [[vertex, weight], …]}}`) for the first
-    /// `vertices` vertices.
+    /// `vertices` vertices; each vertex's entries in bone order.
     pub fn read_weights(&self, path: &Path, vertices: usize) -> Result<SkinWeights> {
         #[derive(Deserialize)]
         struct Raw {
@@ -140,6 +140,12 @@ impl Rig {
                     row.push((b as u32, w));
                 }
             }
+        }
+        // The JSON object is read into a hash map, visited in a different order in every
+        // process: sort each row by bone so that skinning sums (and ties between equal weights)
+        // come out the same in every run.
+        for row in &mut rows {
+            row.sort_by_key(|&(b, _)| b);
         }
         SkinWeights::from_rows(self.bones.len(), rows)
     }
