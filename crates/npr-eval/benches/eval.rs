@@ -1,10 +1,12 @@
-//! PMD of a 100k-vertex mesh pair (the evaluation loops run it per transferred pose).
+//! PMD of a 100k-vertex mesh pair and flip counts of an 85k-face pose (the evaluation loops run
+//! both per transferred pose).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_eval::VertexErrors;
+use npr_eval::{FlipCounter, VertexErrors, flipped_faces};
 use npr_geom::DVec3;
+use npr_geom::primitives::torus;
 
 fn eval(c: &mut Criterion) {
     let n = 100_000;
@@ -20,5 +22,31 @@ fn eval(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, eval);
+fn flips(c: &mut Criterion) {
+    // 300 × 142 torus: 42,600 vertices, 85,200 faces; the pose twists it about the x axis by up
+    // to 1.5 rad across its width and moves it.
+    let template = torus(300, 142, 1.0, 0.3, 0.1, 7).unwrap();
+    let posed = template
+        .with_positions(
+            "twisted",
+            template
+                .positions()
+                .iter()
+                .map(|p| {
+                    let (s, c) = (1.5 * p.x / 1.3).sin_cos();
+                    DVec3::new(p.x + 2.0, c * p.y - s * p.z, s * p.y + c * p.z - 1.0)
+                })
+                .collect(),
+        )
+        .unwrap();
+    let counter = FlipCounter::new(&template);
+    c.bench_function("flip_report_85k_faces", |bench| {
+        bench.iter(|| counter.report(black_box(&posed)).unwrap())
+    });
+    c.bench_function("flipped_faces_85k_faces_with_setup", |bench| {
+        bench.iter(|| flipped_faces(&template, black_box(&posed)).unwrap())
+    });
+}
+
+criterion_group!(benches, eval, flips);
 criterion_main!(benches);

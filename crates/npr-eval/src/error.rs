@@ -35,6 +35,32 @@ pub enum EvalError {
         /// Its coordinates.
         value: [f64; 3],
     },
+    /// A pose whose vertex count, face count or face list differs from its template's.
+    #[error(
+        "{posed} cannot be compared face by face with its template {template}: {detail}; count \
+         flipped faces on a pose of the template it was transferred onto (same vertex order and \
+         face list, for example built with TriMesh::with_positions on the template)"
+    )]
+    Connectivity {
+        /// Name of the pose.
+        posed: String,
+        /// Name of the template.
+        template: String,
+        /// What differs.
+        detail: String,
+    },
+    /// No unique best rigid alignment of a pose onto its template.
+    #[error(
+        "{posed} has no unique best rotation onto its template {template} (the cross-covariance \
+         of their centred vertices has rank below 2, so the pose's vertices do not follow the \
+         template's); check that the pose keeps the template's vertex order"
+    )]
+    NoAlignment {
+        /// Name of the pose.
+        posed: String,
+        /// Name of the template.
+        template: String,
+    },
 }
 
 /// Result of npr-eval.

@@ -9,13 +9,20 @@
 //!   ×10⁻³ on unit-cube meshes, so compare in the target's unit-cube frame.
 //! - [`VertexErrors`]: PMD plus the mean and maximum vertex distance after the same centring,
 //!   and [`ErrorSummary`] to aggregate them over many meshes.
+//! - [`flipped_faces`] / [`FlipCounter`]: per-face orientation quality of a pose against its
+//!   template — faces inverted relative to their neighbourhood's best rotation (fold-overs; the
+//!   primary count) and faces whose normal points against the template's after the best global
+//!   rigid alignment — with [`FlipSummary`] to aggregate them.
 //!
-//! Depends only on npr-geom (and, later, rendering for image metrics).
+//! Depends only on npr-geom and its vector types (glam); later on rendering for image metrics.
 
+mod align;
 mod error;
+mod flips;
 mod pmd;
 mod summary;
 
 pub use error::{EvalError, Result};
+pub use flips::{FlipCounter, FlipCounts, FlipReport, flipped_faces};
 pub use pmd::{VertexErrors, bbox_centred, pmd};
-pub use summary::ErrorSummary;
+pub use summary::{ErrorSummary, FlipSummary};

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::VertexErrors;
+use crate::{FlipCounts, FlipReport, VertexErrors};
 
 /// Errors over a set of meshes: means of each [`VertexErrors`] field, the largest vertex distance
 /// seen, and the count.
@@ -62,5 +62,89 @@ impl std::fmt::Display for ErrorSummary {
             self.max_distance * 1e2,
             self.count
         )
+    }
+}
+
+/// Flip counts over a set of poses: the summed [`FlipCounts`] (so fractions are over all faces of
+/// all poses) and the pose with the largest inverted fraction.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FlipSummary {
+    /// Poses aggregated.
+    pub meshes: usize,
+    /// Counts summed over the poses.
+    pub total: FlipCounts,
+    /// The pose with the largest `inverted / faces`, the first one among equals (compared exactly,
+    /// in integers); `None` before any pose.
+    pub worst: Option<FlipReport>,
+}
+
+impl FlipSummary {
+    /// Adds one pose's report.
+    pub fn push(&mut self, report: &FlipReport) {
+        self.meshes += 1;
+        self.total.add(&report.counts);
+        if self
+            .worst
+            .as_ref()
+            .is_none_or(|w| more_inverted(&report.counts, &w.counts))
+        {
+            self.worst = Some(report.clone());
+        }
+    }
+
+    /// Merges another summary into this one: the same result, exactly, as pushing this summary's
+    /// reports and then `other`'s in one pass.
+    pub fn merge(&mut self, other: &FlipSummary) {
+        self.meshes += other.meshes;
+        self.total.add(&other.total);
+        if let Some(theirs) = &other.worst
+            && self
+                .worst
+                .as_ref()
+                .is_none_or(|w| more_inverted(&theirs.counts, &w.counts))
+        {
+            self.worst = Some(theirs.clone());
+        }
+    }
+}
+
+/// Whether `a` has a strictly larger inverted fraction than `b` (exact: cross-multiplied).
+fn more_inverted(a: &FlipCounts, b: &FlipCounts) -> bool {
+    a.inverted as u128 * b.faces as u128 > b.inverted as u128 * a.faces as u128
+}
+
+impl FromIterator<FlipReport> for FlipSummary {
+    fn from_iter<I: IntoIterator<Item = FlipReport>>(iter: I) -> Self {
+        let mut s = Self::default();
+        for r in iter {
+            s.push(&r);
+        }
+        s
+    }
+}
+
+impl std::fmt::Display for FlipSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let t = &self.total;
+        write!(
+            f,
+            "inverted {:.3} % ({} of {} faces), against rigid {:.3} %, undetermined {} over {} \
+             meshes",
+            t.inverted_fraction() * 1e2,
+            t.inverted,
+            t.faces,
+            t.against_rigid_fraction() * 1e2,
+            t.undetermined,
+            self.meshes
+        )?;
+        match &self.worst {
+            Some(w) if w.counts.inverted > 0 => write!(
+                f,
+                "; most inverted: {} ({:.3} %)",
+                w.mesh,
+                w.counts.inverted_fraction() * 1e2
+            ),
+            _ => Ok(()),
+        }
     }
 }
