@@ -61,6 +61,7 @@ impl Pair {
             train: PoseSet::new(self.source.name(), self.source.template().clone(), train)?,
             held_out: Some(held.select(&watch)?),
             targets: vec![self.split(&self.target, false)?.select(&watch)?],
+            out_of_distribution: None,
         })
     }
 }

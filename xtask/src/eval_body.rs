@@ -149,6 +149,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             .filter_map(|&i| targets.get(i))
             .map(|t| t.select(&watch))
             .collect::<npr_data::Result<_>>()?,
+        out_of_distribution: None,
     };
     let mut models = Vec::new();
     let (mut train_seconds, mut eval_seconds) = ([0.0; 2], [0.0; 2]);

@@ -70,6 +70,11 @@ const BENCH_TORI: [(&str, usize, usize); 3] = [
     ("torus_100kf", 250, 200),
 ];
 
+/// mimalloc reuses the buffers candle allocates for every op's output instead of mapping fresh
+/// pages each time (see the workspace `Cargo.toml`).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> Result<()> {
     match Cli::parse().task {
         Task::ExportGoldenMeshes => export_golden_meshes(),

@@ -8,7 +8,7 @@ use candle_core::Device;
 use clap::Args;
 use npr_nets::NetsConfig;
 use npr_pipeline::{
-    PoseSetSource, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe,
+    EvalPoses, PoseSetSource, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe,
 };
 
 use crate::workspace_root;
@@ -21,6 +21,12 @@ pub struct TrainArgs {
     /// (64 training poses; 16 held-out poses, also evaluated on two other body identities).
     #[arg(long)]
     pub poses: Option<PathBuf>,
+    /// With the embedded default: train on this pose cache instead of its 64 training poses
+    /// (the same body template and topology, e.g. the reduced benchmark's 300 training poses,
+    /// `target/body-benchmark-reduced/train.poseset`), keeping its held-out, test and
+    /// out-of-distribution sets.
+    #[arg(long, conflicts_with = "poses")]
+    pub train_poses: Option<PathBuf>,
     /// File name of the template inside an OBJ folder.
     #[arg(long, default_value = "template.obj")]
     pub template: String,
@@ -88,10 +94,35 @@ pub fn nets_config(name: &str) -> Result<NetsConfig> {
 pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
     let Some(path) = &args.poses else {
         let body = npr_data::embedded::default_body()?;
+        let train = match &args.train_poses {
+            Some(path) => {
+                let set = PoseSetSource {
+                    obj_template: args.template.clone(),
+                    frames_per_clip: args.frames_per_clip,
+                }
+                .open(path)?;
+                body.train
+                    .template()
+                    .check_same_connectivity(set.template())
+                    .with_context(|| {
+                        format!(
+                            "--train-poses {}: not the embedded body's topology ({} vertices)",
+                            path.display(),
+                            body.train.vertex_count()
+                        )
+                    })?;
+                set
+            }
+            None => body.train,
+        };
         return Ok(TrainData {
-            train: body.train,
+            train,
             held_out: Some(body.test_source),
             targets: body.tests,
+            out_of_distribution: Some(EvalPoses {
+                source: body.ood_source,
+                targets: body.ood_tests,
+            }),
         });
     };
     let source = PoseSetSource {
@@ -115,6 +146,7 @@ pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
         train: set.select(&(0..n).collect::<Vec<_>>())?,
         held_out,
         targets: Vec::new(),
+        out_of_distribution: None,
     })
 }
 

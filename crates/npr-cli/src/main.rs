@@ -40,6 +40,11 @@ enum Command {
     Transfer(transfer::TransferArgs),
 }
 
+/// mimalloc reuses the buffers candle allocates for every op's output instead of mapping fresh
+/// pages each time (see the workspace `Cargo.toml`).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {

@@ -3,6 +3,10 @@
 //! output). Run with `cargo bench -p npr-nets` on a quiet machine; `scripts/bench/nets.sh` runs
 //! it against the same architecture in PyTorch (`scripts/bench/nets_torch.py`).
 //!
+//! Group `g_fox_blocks`: g alone on the face tokens of the bundled Fox frame (576 faces) for the
+//! small configuration with each of the authors' block options alone, all three, and
+//! `NetsConfig::small_authors` (`cargo bench -p npr-nets --bench nets -- g_fox_blocks`).
+//!
 //! Prints each configuration's parameter count; with `NPR_NETS_PEER_DIR` set it also writes the
 //! weights and reference outputs that the PyTorch script checks itself against
 //! ([`dump_for_peer`]). With `NPR_NETS_CPU_TIME` set, criterion measures the CPU time of the
@@ -17,7 +21,10 @@ use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, UnitCubeTransform};
-use npr_nets::{NetsConfig, PoseLatent, PoseNets, Tokens};
+use npr_nets::{FinalBlockKind, NetsConfig, PoseLatent, PoseNets, Tokens, TransitionKind};
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 struct Case {
     tokens: Tokens,
@@ -44,14 +51,7 @@ fn case(n: usize) -> Case {
 /// gradients of `extractor.embed.weight` and `applier.out.weight` under the benchmarked losses,
 /// so the peer can check that it computes the same function.
 fn dump_for_peer(config_name: &str, nets: &PoseNets, case: &Case) {
-    let count: usize = nets
-        .varmap()
-        .all_vars()
-        .iter()
-        .map(|v| v.elem_count())
-        .sum();
-    let tensors = nets.varmap().all_vars().len();
-    println!("npr-nets {config_name}: {tensors} tensors, {count} parameters");
+    print_parameters(config_name, nets);
     let Some(dir) = std::env::var_os("NPR_NETS_PEER_DIR") else {
         return;
     };
@@ -97,6 +97,18 @@ fn dump_for_peer(config_name: &str, nets: &PoseNets, case: &Case) {
     ]);
     candle_core::safetensors::save(&out, dir.join(format!("{config_name}-2k.safetensors")))
         .expect("outputs");
+}
+
+/// Prints how many parameter tensors and parameters `nets` has.
+fn print_parameters(config_name: &str, nets: &PoseNets) {
+    let count: usize = nets
+        .varmap()
+        .all_vars()
+        .iter()
+        .map(|v| v.elem_count())
+        .sum();
+    let tensors = nets.varmap().all_vars().len();
+    println!("npr-nets {config_name}: {tensors} tensors, {count} parameters");
 }
 
 fn squared_sum(t: &Tensor) -> Tensor {
@@ -198,16 +210,61 @@ fn nets<M: Measurement>(c: &mut Criterion<M>) {
     }
 }
 
+/// g on the Fox frame's face tokens, small configuration, with the authors' block options.
+fn fox_blocks<M: Measurement>(c: &mut Criterion<M>) {
+    let (template, pose) = common::fox_frame();
+    let grads = FaceGradients::new(&template).expect("gradients");
+    let tokens = Tokens::faces(&grads, &pose).expect("tokens");
+    let small = NetsConfig::small();
+    let mut attention = small;
+    attention.extractor.transition = TransitionKind::Attention;
+    let mut vector = small;
+    vector.extractor.final_blocks = FinalBlockKind::Vector;
+    let mut after = small;
+    after.extractor.mlp_after_blocks = true;
+    let mut group = c.benchmark_group("g_fox_blocks");
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
+    for (name, config) in [
+        ("small", small),
+        ("attention_transitions", attention),
+        ("vector_final_blocks", vector),
+        ("mlp_after_blocks", after),
+        ("all_three", small.with_authors_blocks()),
+        ("small_authors", NetsConfig::small_authors()),
+    ] {
+        let nets = PoseNets::new(config, 0, &Device::Cpu).expect("builds");
+        print_parameters(&format!("fox {name}"), &nets);
+        let g = nets.extractor();
+        let plan = g.plan(tokens.positions(), 0).expect("plan");
+        group.bench_function(format!("forward/{name}"), |b| {
+            b.iter(|| g.forward(black_box(&tokens), &plan).unwrap())
+        });
+        group.bench_function(format!("forward_backward/{name}"), |b| {
+            b.iter(|| {
+                let z = g.forward(&tokens, &plan).unwrap();
+                let loss = (squared_sum(z.features()) + squared_sum(z.global())).unwrap();
+                loss.backward().unwrap()
+            })
+        });
+    }
+    group.finish();
+}
+
+fn run<M: Measurement>(mut c: Criterion<M>) {
+    nets(&mut c);
+    fox_blocks(&mut c);
+    c.final_summary();
+}
+
 fn main() {
     if std::env::var_os("NPR_NETS_CPU_TIME").is_some() {
-        let mut c = Criterion::default()
+        run(Criterion::default()
             .with_measurement(ProcessCpuTime)
-            .configure_from_args();
-        nets(&mut c);
-        c.final_summary();
+            .configure_from_args());
     } else {
-        let mut c = Criterion::default().configure_from_args();
-        nets(&mut c);
-        c.final_summary();
+        run(Criterion::default().configure_from_args());
     }
 }

@@ -91,6 +91,7 @@ impl PoseApplier {
         let index = KnnIndex::new(&latent.keypoint_positions()?)?;
         let nearest = Neighbourhood::from_knn(
             &index.query(queries, self.config.k.min(index.len()))?,
+            self.config.length_scale,
             &self.device,
         )?;
         let q = positions_tensor(queries, &self.device)?;

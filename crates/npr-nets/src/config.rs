@@ -38,8 +38,75 @@ pub enum ApplierOutput {
     Vertices,
 }
 
+/// How the extractor's transitions down aggregate each sampled centre's k nearest points.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TransitionKind {
+    /// [`crate::layers::TransitionDown`]: PointNet++-style `Linear([p_j − p_c, x_j])` → norm →
+    /// ReLU, pooled as [`ExtractorConfig::pooling`] says.
+    #[default]
+    Pooled,
+    /// [`crate::layers::TransitionAttention`]: the authors' two-pass vector cross-attention from
+    /// each centre to its neighbours, with a centre residual.
+    Attention,
+}
+
+/// The blocks over the K keypoints at the end of the extractor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FinalBlockKind {
+    /// [`crate::layers::FullAttention`]: multi-head dot-product attention with an absolute
+    /// positional MLP, then a residual MLP.
+    #[default]
+    DotProduct,
+    /// [`crate::layers::VectorAttention`] over all K keypoints (every keypoint attends to every
+    /// keypoint, `δ = MLP((p_i − p_j) / s)` with the keypoints' length scale), then a residual
+    /// MLP: the authors' Point Transformer blocks with `group_all`.
+    Vector,
+}
+
+/// The fixed length scales the extractor's neighbour offsets are divided by, one per
+/// neighbourhood of [`crate::ExtractorPlan`] (unit-cube lengths, positive).
+///
+/// Fixed per model, not recomputed per input, so a token's features depend only on its own
+/// neighbourhood; [`NetsConfig::with_length_scales_of`] measures them on the source template at
+/// rest (the mean non-zero neighbour distance of each neighbourhood), which keeps the
+/// positional MLPs' inputs O(1) on the poses they are trained on.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExtractorScales {
+    /// Input tokens among themselves (`k_input` neighbours).
+    pub input: f64,
+    /// Mid-level points among themselves (`k_block`).
+    pub mid: f64,
+    /// Keypoints among themselves (`k_block`).
+    pub keypoints: f64,
+    /// Mid-level points to their input-token neighbours (`k_down`).
+    pub down_mid: f64,
+    /// Keypoints to their mid-level neighbours (`k_down`).
+    pub down_keypoints: f64,
+}
+
+impl ExtractorScales {
+    /// Every scale 1: raw unit-cube offsets, as the authors' code uses them.
+    pub const RAW: Self = Self {
+        input: 1.0,
+        mid: 1.0,
+        keypoints: 1.0,
+        down_mid: 1.0,
+        down_keypoints: 1.0,
+    };
+
+    fn named(&self) -> [(&'static str, f64); 5] {
+        [
+            ("input", self.input),
+            ("mid", self.mid),
+            ("keypoints", self.keypoints),
+            ("down_mid", self.down_mid),
+            ("down_keypoints", self.down_keypoints),
+        ]
+    }
+}
+
 /// Sizes of the pose extractor g.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExtractorConfig {
     /// Input token kind.
     pub tokens: TokenKind,
@@ -65,8 +132,22 @@ pub struct ExtractorConfig {
     pub heads: usize,
     /// Normalization of every block.
     pub norm: NormKind,
-    /// Pooling of the transitions down.
+    /// Pooling of the transitions down ([`TransitionKind::Pooled`] only).
     pub pooling: Pooling,
+    /// Length scales of the neighbour offsets.
+    pub length_scales: ExtractorScales,
+    /// The operator of the transitions down (the authors': [`TransitionKind::Attention`]).
+    #[serde(default)]
+    pub transition: TransitionKind,
+    /// The blocks over the keypoints, `full_attention_blocks` of them (the authors':
+    /// [`FinalBlockKind::Vector`]; `heads` only matters for [`FinalBlockKind::DotProduct`]).
+    #[serde(default)]
+    pub final_blocks: FinalBlockKind,
+    /// A residual point-wise MLP after the blocks of the mid level (after `lift`) and of the
+    /// keypoint level too, not only before them (the authors' `ElementwiseMLP` before and
+    /// after).
+    #[serde(default)]
+    pub mlp_after_blocks: bool,
 }
 
 impl Default for ExtractorConfig {
@@ -85,12 +166,16 @@ impl Default for ExtractorConfig {
             heads: 4,
             norm: NormKind::Layer,
             pooling: Pooling::Attentive,
+            length_scales: ExtractorScales::RAW,
+            transition: TransitionKind::Pooled,
+            final_blocks: FinalBlockKind::DotProduct,
+            mlp_after_blocks: false,
         }
     }
 }
 
 /// Sizes of the pose applier h.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ApplierConfig {
     /// Jacobians per face or positions per vertex.
     pub output: ApplierOutput,
@@ -104,6 +189,10 @@ pub struct ApplierConfig {
     pub head_width: usize,
     /// Residual blocks of the head (5).
     pub head_blocks: usize,
+    /// The fixed length scale that query-to-keypoint offsets are divided by (unit-cube length;
+    /// see [`ExtractorScales`]). Fixed, so h is a local field: a query's output depends only on
+    /// its position and the latent, never on the other queries of the target.
+    pub length_scale: f64,
 }
 
 impl Default for ApplierConfig {
@@ -115,12 +204,17 @@ impl Default for ApplierConfig {
             k: 7,
             head_width: 128,
             head_blocks: 5,
+            length_scale: 1.0,
         }
     }
 }
 
 /// The sizes of a pose extractor and its pose applier.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+///
+/// [`NetsConfig::default`] and [`NetsConfig::small`] carry raw offsets (every length scale 1);
+/// training measures the scales on the source template first
+/// ([`NetsConfig::with_length_scales_of`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct NetsConfig {
     /// The pose extractor g.
     pub extractor: ExtractorConfig,
@@ -151,6 +245,27 @@ impl NetsConfig {
                 ..ApplierConfig::default()
             },
         }
+    }
+
+    /// [`NetsConfig::small`] with the authors' blocks ([`NetsConfig::with_authors_blocks`]) and
+    /// the paper's K = 100 keypoints (from 400 mid-level points); the other sizes are small's.
+    pub fn small_authors() -> Self {
+        let mut config = Self::small().with_authors_blocks();
+        config.extractor.keypoints = 100;
+        config.extractor.mid_points = 400;
+        config
+    }
+
+    /// The same sizes with the blocks of the authors' extractor: transitions down by vector
+    /// cross-attention ([`TransitionKind::Attention`]), vector attention over all keypoints at
+    /// the end ([`FinalBlockKind::Vector`]) and a point-wise MLP after each level's block too
+    /// (`mlp_after_blocks`). Applied to [`NetsConfig::default`] it is the authors' extractor
+    /// up to the normalization ([`ExtractorConfig::norm`]) and the points listed on each layer.
+    pub fn with_authors_blocks(mut self) -> Self {
+        self.extractor.transition = TransitionKind::Attention;
+        self.extractor.final_blocks = FinalBlockKind::Vector;
+        self.extractor.mlp_after_blocks = true;
+        self
     }
 
     /// The same sizes for the vertex variant of Sec. 3.2: vertex tokens in, vertex positions
@@ -186,9 +301,22 @@ impl NetsConfig {
         if let Some((name, _)) = sizes.iter().find(|(_, v)| *v == 0) {
             return bad(format!("{name} must be positive"));
         }
-        if !e.latent_dim.is_multiple_of(e.heads) {
+        let scales = e
+            .length_scales
+            .named()
+            .into_iter()
+            .chain([("applier", a.length_scale)]);
+        for (name, s) in scales {
+            if !(s.is_finite() && s > 0.0) {
+                return bad(format!(
+                    "length scale {name} is {s}; it must be a positive length (measure the \
+                     scales with NetsConfig::with_length_scales_of)"
+                ));
+            }
+        }
+        if e.final_blocks == FinalBlockKind::DotProduct && !e.latent_dim.is_multiple_of(e.heads) {
             return bad(format!(
-                "{} heads do not divide latent_dim {}",
+                "{} heads do not divide latent_dim {} (dot-product final blocks)",
                 e.heads, e.latent_dim
             ));
         }

@@ -4,23 +4,29 @@
 //!
 //! - [`layers`]: Point Transformer building blocks — vector self-attention over k nearest
 //!   neighbours ([`layers::VectorAttention`]), transition down by FPS + kNN pooling
-//!   ([`layers::TransitionDown`]), full self-attention over a small set
-//!   ([`layers::FullAttention`]), the applier's cross-attention ([`layers::CrossAttention`]),
-//!   point-wise MLPs, normalization. Neighbour and FPS indices are computed outside autograd by
+//!   ([`layers::TransitionDown`]) or by vector cross-attention ([`layers::TransitionAttention`]),
+//!   full self-attention over a small set ([`layers::FullAttention`]), the applier's
+//!   cross-attention ([`layers::CrossAttention`]), point-wise MLPs, normalization. Neighbour and FPS indices are computed outside autograd by
 //!   npr-geom (k-d tree kNN, bucket FPS) and used with `index_select`.
 //! - [`PoseExtractor`] (g): [`Tokens`] of a posed mesh (faces: centroid + 3×3 Jacobian relative
 //!   to the template; or vertices) → [`PoseLatent`] (K keypoints `#K by 3`, features `#K by D`,
 //!   global code `D`). Stack: `embed` (C → w0), block (k_input) over all (or FPS-subsampled)
 //!   tokens, transition down to `mid_points`, MLP + block, `lift` (w0 → D), transition down to K,
-//!   MLP + block, full self-attention blocks, `global = MLP(max-pool)`.
+//!   MLP + block, full self-attention blocks, `global = MLP(max-pool)`. Options of
+//!   [`ExtractorConfig`] switch to the authors' blocks ([`NetsConfig::with_authors_blocks`]):
+//!   attentive transitions ([`TransitionKind`]), vector attention over all keypoints
+//!   ([`FinalBlockKind`]), MLPs after the blocks as well (`mlp_after_blocks`).
 //! - [`PoseApplier`] (h): (latent, target template points) → per-face Jacobians `#F by 3 by 3`
 //!   (solve with npr-poisson) or vertex positions `#V by 3`.
 //! - [`PoseNets`]: both with one parameter map, seeded initialization and safetensors
 //!   checkpoints with the [`NetsConfig`] beside them as JSON.
 //!
-//! Positional inputs (`p_i − p_j`, `q − z_j`) are divided by the mean neighbour distance of
-//! their [`layers::Neighbourhood`], so the positional MLPs see O(1) offsets at every level and on
-//! every mesh size; without it the Fox overfit barely moved (see `Neighbourhood`).
+//! Positional inputs (`p_i − p_j`, `q − z_j`) are divided by fixed length scales of the model
+//! ([`ExtractorScales`], [`ApplierConfig::length_scale`]), measured once on the source template
+//! at rest ([`NetsConfig::with_length_scales_of`]) so the positional MLPs see O(1) offsets at
+//! every level; without scaling the Fox overfit barely moved (see `layers::Neighbourhood`).
+//! Being fixed, they keep h a local field: a target face's Jacobian depends on its centroid and
+//! the latent only, not on the rest of the target mesh or its tessellation.
 //!
 //! Everything runs in f32 on the device of the `VarBuilder`; the `cuda` feature builds candle
 //! with CUDA (index computation stays on the host, only index tensors cross).
@@ -42,7 +48,10 @@ mod tokens;
 pub mod layers;
 
 pub use applier::PoseApplier;
-pub use config::{ApplierConfig, ApplierOutput, ExtractorConfig, NetsConfig, TokenKind};
+pub use config::{
+    ApplierConfig, ApplierOutput, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig,
+    TokenKind, TransitionKind,
+};
 pub use error::{NetsError, Result};
 pub use extractor::{ExtractorPlan, PoseExtractor};
 pub use latent::PoseLatent;

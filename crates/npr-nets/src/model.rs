@@ -12,7 +12,10 @@ use crate::init::SeededInit;
 use crate::{NetsConfig, NetsError, PoseApplier, PoseExtractor, Result};
 
 /// The checkpoint format tag written beside the weights.
-pub const CHECKPOINT_FORMAT: &str = "npr-nets/1";
+///
+/// `npr-nets/2`: the configuration carries fixed length scales (earlier checkpoints divided
+/// offsets by per-input statistics and must be retrained).
+pub const CHECKPOINT_FORMAT: &str = "npr-nets/2";
 
 /// The JSON file beside a checkpoint's safetensors.
 #[derive(Serialize, Deserialize)]
@@ -110,18 +113,21 @@ impl PoseNets {
             path: json_path.clone(),
             source,
         })?;
-        let meta: CheckpointMeta =
-            serde_json::from_str(&text).map_err(|source| NetsError::Json {
-                path: json_path.clone(),
-                source,
-            })?;
-        if meta.format != CHECKPOINT_FORMAT {
+        let json_error = |source| NetsError::Json {
+            path: json_path.clone(),
+            source,
+        };
+        // The format first: an older checkpoint's configuration may not parse at all.
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(json_error)?;
+        let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format != CHECKPOINT_FORMAT {
             return Err(NetsError::InvalidConfig(format!(
-                "{}: checkpoint format {:?}, this version reads {CHECKPOINT_FORMAT:?}",
+                "{}: checkpoint format {format:?}, this version reads {CHECKPOINT_FORMAT:?}; \
+                 retrain the model",
                 json_path.display(),
-                meta.format
             )));
         }
+        let meta: CheckpointMeta = serde_json::from_value(value).map_err(json_error)?;
         let nets = Self::new(meta.config, 0, device)?;
         if !weights.exists() {
             return Err(NetsError::Io {

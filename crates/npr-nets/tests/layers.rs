@@ -3,13 +3,17 @@
 mod common;
 
 use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use npr_geom::DVec3;
 use npr_geom::ops::{FaceGradients, face_centroids};
-use npr_nets::layers::{NormKind, Pooling};
-use npr_nets::{NetsConfig, NetsError, PoseLatent, PoseNets, TokenKind, Tokens};
-use rand::SeedableRng;
+use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
+use npr_nets::layers::{Neighbourhood, NormKind, Pooling, TransitionAttention};
+use npr_nets::{
+    ExtractorConfig, FinalBlockKind, NetsConfig, NetsError, PoseLatent, PoseNets, TokenKind,
+    Tokens, TransitionKind,
+};
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 
 use common::{fox_frame, vertices_tensor};
 
@@ -73,6 +77,36 @@ fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
         .unwrap()
 }
 
+/// The latent of the Fox frame under `config` is the same for a shuffled token order.
+fn assert_latent_ignores_token_order(config: NetsConfig) {
+    let kind = config.extractor.tokens;
+    let nets = PoseNets::new(config, 3, &Device::Cpu).unwrap();
+    let (tokens, _) = tokens_for(kind);
+    let c = kind.channels();
+    let mut perm: Vec<usize> = (0..tokens.len()).collect();
+    perm.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
+    let permuted = Tokens::from_parts(
+        kind,
+        perm.iter().map(|&i| tokens.positions()[i]).collect(),
+        perm.iter()
+            .flat_map(|&i| tokens.features()[i * c..(i + 1) * c].iter().copied())
+            .collect(),
+    )
+    .unwrap();
+    // FPS starts at the same physical token: token 5 now sits where perm maps it.
+    let start = 5;
+    let moved = perm.iter().position(|&i| i == start).unwrap();
+    let a = nets.extractor().extract(&tokens, start).unwrap();
+    let b = nets.extractor().extract(&permuted, moved).unwrap();
+    assert_eq!(max_diff(a.keypoints(), b.keypoints()), 0.0, "{config:?}");
+    let df = max_diff(a.features(), b.features());
+    let dg = max_diff(a.global(), b.global());
+    assert!(
+        df < 1e-4 && dg < 1e-4,
+        "{config:?}: features {df}, global {dg}"
+    );
+}
+
 #[test]
 fn latent_does_not_depend_on_token_order() {
     for (kind, subsample) in [
@@ -83,31 +117,7 @@ fn latent_does_not_depend_on_token_order() {
         let mut config = NetsConfig::small();
         config.extractor.tokens = kind;
         config.extractor.max_input_tokens = subsample;
-        let nets = PoseNets::new(config, 3, &Device::Cpu).unwrap();
-        let (tokens, _) = tokens_for(kind);
-        let c = kind.channels();
-        let mut perm: Vec<usize> = (0..tokens.len()).collect();
-        perm.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
-        let permuted = Tokens::from_parts(
-            kind,
-            perm.iter().map(|&i| tokens.positions()[i]).collect(),
-            perm.iter()
-                .flat_map(|&i| tokens.features()[i * c..(i + 1) * c].iter().copied())
-                .collect(),
-        )
-        .unwrap();
-        // FPS starts at the same physical token: token 5 now sits where perm maps it.
-        let start = 5;
-        let moved = perm.iter().position(|&i| i == start).unwrap();
-        let a = nets.extractor().extract(&tokens, start).unwrap();
-        let b = nets.extractor().extract(&permuted, moved).unwrap();
-        assert_eq!(max_diff(a.keypoints(), b.keypoints()), 0.0, "{kind:?}");
-        let df = max_diff(a.features(), b.features());
-        let dg = max_diff(a.global(), b.global());
-        assert!(
-            df < 1e-4 && dg < 1e-4,
-            "{kind:?} {subsample:?}: features {df}, global {dg}"
-        );
+        assert_latent_ignores_token_order(config);
     }
 }
 
@@ -192,8 +202,12 @@ fn gradients_reach_every_parameter() {
 }
 
 /// Every parameter (sorted by name) and the latent of a fixed input, flattened.
-fn weights_and_latent(seed: u64, tokens: &Tokens) -> (Vec<(String, Vec<f32>)>, Vec<f32>) {
-    let nets = PoseNets::new(NetsConfig::small(), seed, &Device::Cpu).unwrap();
+fn weights_and_latent(
+    config: NetsConfig,
+    seed: u64,
+    tokens: &Tokens,
+) -> (Vec<(String, Vec<f32>)>, Vec<f32>) {
+    let nets = PoseNets::new(config, seed, &Device::Cpu).unwrap();
     let mut weights: Vec<(String, Vec<f32>)> = nets
         .varmap()
         .data()
@@ -215,21 +229,28 @@ fn weights_and_latent(seed: u64, tokens: &Tokens) -> (Vec<(String, Vec<f32>)>, V
     (weights, out.to_vec1().unwrap())
 }
 
-#[test]
-fn same_seed_same_weights_and_outputs() {
-    let (tokens, _) = tokens_for(TokenKind::Faces);
-    let (wa, za) = weights_and_latent(11, &tokens);
-    let (wb, zb) = weights_and_latent(11, &tokens);
-    let (wc, zc) = weights_and_latent(12, &tokens);
+/// The same seed gives the same weights and latent bit for bit, another seed others.
+fn assert_seeded(config: NetsConfig) {
+    let (tokens, _) = tokens_for(config.extractor.tokens);
+    let (wa, za) = weights_and_latent(config, 11, &tokens);
+    let (wb, zb) = weights_and_latent(config, 11, &tokens);
+    let (wc, zc) = weights_and_latent(config, 12, &tokens);
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert!(
-        wa.iter()
-            .zip(&wb)
-            .all(|(a, b)| a.0 == b.0 && bits(&a.1) == bits(&b.1))
+        wa.len() == wb.len()
+            && wa
+                .iter()
+                .zip(&wb)
+                .all(|(a, b)| a.0 == b.0 && bits(&a.1) == bits(&b.1))
     );
     assert_eq!(bits(&za), bits(&zb));
     assert_ne!(wa, wc);
     assert_ne!(za, zc);
+}
+
+#[test]
+fn same_seed_same_weights_and_outputs() {
+    assert_seeded(NetsConfig::small());
 }
 
 #[test]
@@ -318,4 +339,303 @@ fn fused_neighbour_softmax_matches_candle() {
         g.get(&x).unwrap().clone()
     };
     assert!(max_diff(&grad(fused), &grad(reference)) < 1e-6);
+}
+
+/// The small Jacobian networks with length scales measured on the Fox template and a non-zero
+/// output layer (the zero-initialized one makes every output the identity).
+fn measured_nets_with_live_head(seed: u64) -> (PoseNets, Vec<DVec3>) {
+    let (_, queries) = tokens_for(TokenKind::Faces);
+    let config = NetsConfig::small().with_length_scales_of(&queries).unwrap();
+    let nets = PoseNets::new(config, seed, &Device::Cpu).unwrap();
+    {
+        let vars = nets.varmap().data().lock().unwrap();
+        let out = &vars["applier.out.weight"];
+        let live = Tensor::randn(0f32, 0.1, out.dims(), &Device::Cpu).unwrap();
+        out.set(&live).unwrap();
+    }
+    (nets, queries)
+}
+
+#[test]
+fn measured_length_scales_are_positive_and_deterministic() {
+    let (_, queries) = tokens_for(TokenKind::Faces);
+    let a = NetsConfig::small().with_length_scales_of(&queries).unwrap();
+    let b = NetsConfig::small().with_length_scales_of(&queries).unwrap();
+    assert_eq!(a, b);
+    // Stored in checkpoint and state JSON, they must read back exactly (a resume compares).
+    let back: NetsConfig = serde_json::from_str(&serde_json::to_string(&a).unwrap()).unwrap();
+    assert_eq!(back, a);
+    let s = a.extractor.length_scales;
+    for v in [
+        s.input,
+        s.mid,
+        s.keypoints,
+        s.down_mid,
+        s.down_keypoints,
+        a.applier.length_scale,
+    ] {
+        assert!(v > 0.0 && v < 1.0, "{a:?}");
+    }
+    // Coarser levels have sparser points, so longer neighbour distances.
+    assert!(s.input < s.mid && s.mid < s.keypoints, "{s:?}");
+    let mut bad = a;
+    bad.applier.length_scale = 0.0;
+    assert!(matches!(bad.validate(), Err(NetsError::InvalidConfig(m)) if m.contains("applier")));
+}
+
+#[test]
+fn applier_output_on_a_face_does_not_depend_on_other_faces() {
+    let (nets, queries) = measured_nets_with_live_head(11);
+    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let latent = nets.extractor().extract(&tokens, 0).unwrap();
+    let all = nets.applier().forward(&latent, &queries).unwrap();
+    let identity = Tensor::eye(3, DType::F32, &Device::Cpu)
+        .unwrap()
+        .broadcast_as(all.dims())
+        .unwrap();
+    assert!(max_diff(&all, &identity) > 1e-3, "the head must be live");
+    // A subset of the target's faces: every third face.
+    let subset: Vec<usize> = (0..queries.len()).step_by(3).collect();
+    let sub_queries: Vec<DVec3> = subset.iter().map(|&i| queries[i]).collect();
+    let sub = nets.applier().forward(&latent, &sub_queries).unwrap();
+    let ids = Tensor::from_vec(
+        subset.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+        subset.len(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let expected = all.index_select(&ids, 0).unwrap();
+    let d_sub = max_diff(&sub, &expected);
+    // The same target with extra faces elsewhere: a second copy of the mesh far away.
+    let mut more = queries.clone();
+    more.extend(queries.iter().map(|q| *q + DVec3::new(3.0, 0.5, -2.0)));
+    let grown = nets.applier().forward(&latent, &more).unwrap();
+    let d_grown = max_diff(&grown.narrow(0, 0, queries.len()).unwrap(), &all);
+    assert!(
+        d_sub < 1e-5 && d_grown < 1e-5,
+        "subset {d_sub}, with extra faces {d_grown}"
+    );
+}
+
+// The authors' blocks in g (options of `ExtractorConfig`): each alone, all three, the preset.
+
+/// Each option alone on small's sizes, all three ([`NetsConfig::with_authors_blocks`]) and
+/// [`NetsConfig::small_authors`].
+fn authors_block_variants() -> [(&'static str, NetsConfig); 5] {
+    let with = |set: fn(&mut ExtractorConfig)| {
+        let mut config = NetsConfig::small();
+        set(&mut config.extractor);
+        config
+    };
+    [
+        (
+            "attention transitions",
+            with(|e| e.transition = TransitionKind::Attention),
+        ),
+        (
+            "vector final blocks",
+            with(|e| e.final_blocks = FinalBlockKind::Vector),
+        ),
+        ("mlp after blocks", with(|e| e.mlp_after_blocks = true)),
+        ("all three", NetsConfig::small().with_authors_blocks()),
+        ("small_authors", NetsConfig::small_authors()),
+    ]
+}
+
+#[test]
+fn authors_blocks_output_shapes_and_checkpoint_names() {
+    let vertex = (
+        "small_authors vertex",
+        NetsConfig::small_authors().vertex_variant(),
+    );
+    for (name, config) in authors_block_variants().into_iter().chain([vertex]) {
+        let nets = PoseNets::new(config, 1, &Device::Cpu).unwrap();
+        let (tokens, queries) = tokens_for(config.extractor.tokens);
+        let latent = nets.extractor().extract(&tokens, 0).unwrap();
+        let (k, d) = (config.extractor.keypoints, config.extractor.latent_dim);
+        assert_eq!(latent.keypoints().dims(), [k, 3], "{name}");
+        assert_eq!(latent.features().dims(), [k, d], "{name}");
+        assert_eq!(latent.global().dims(), [d], "{name}");
+        let out = nets.applier().forward(&latent, &queries).unwrap();
+        assert_eq!(out.dim(0).unwrap(), queries.len(), "{name}");
+
+        let names: Vec<String> = nets
+            .varmap()
+            .data()
+            .lock()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        let has = |prefix: String| names.iter().any(|n| n.starts_with(&prefix));
+        let e = &config.extractor;
+        let attention = e.transition == TransitionKind::Attention;
+        for down in ["down1", "down2"] {
+            let parts = [
+                "delta",
+                "first.phi",
+                "first.psi",
+                "first.alpha",
+                "first.gamma",
+                "mlp",
+                "second.phi",
+                "second.psi",
+                "second.alpha",
+                "second.gamma",
+                "norm1",
+                "norm2",
+            ];
+            for part in parts {
+                let prefix = format!("extractor.{down}.{part}.");
+                assert_eq!(has(prefix.clone()), attention, "{name}: {prefix}");
+            }
+            // The widths are equal, so the centre residual is not projected.
+            assert!(!has(format!("extractor.{down}.skip.")), "{name}");
+            assert_eq!(has(format!("extractor.{down}.proj.")), !attention, "{name}");
+        }
+        let vector = e.final_blocks == FinalBlockKind::Vector;
+        assert_eq!(has("extractor.full0.attn.phi.".into()), vector, "{name}");
+        assert_eq!(has("extractor.full0.qkv.".into()), !vector, "{name}");
+        assert!(has("extractor.full0.mlp.".into()), "{name}");
+        for post in ["post1", "post2"] {
+            let prefix = format!("extractor.{post}.mlp.fc1.");
+            assert_eq!(has(prefix), e.mlp_after_blocks, "{name}: {post}");
+        }
+    }
+}
+
+#[test]
+fn authors_blocks_latent_does_not_depend_on_token_order() {
+    for (_, config) in authors_block_variants() {
+        assert_latent_ignores_token_order(config);
+    }
+    assert_latent_ignores_token_order(NetsConfig::small_authors().vertex_variant());
+}
+
+#[test]
+fn authors_blocks_gradients_reach_every_parameter() {
+    for (_, config) in authors_block_variants() {
+        assert_every_parameter_learns(config);
+    }
+    let mut instance = NetsConfig::small_authors();
+    instance.extractor.norm = NormKind::Instance;
+    assert_every_parameter_learns(instance);
+}
+
+#[test]
+fn authors_blocks_same_seed_same_weights_and_outputs() {
+    for (_, config) in authors_block_variants() {
+        assert_seeded(config);
+    }
+}
+
+#[test]
+fn authors_blocks_configs_round_trip_and_older_json_parses() {
+    let preset = NetsConfig::small_authors();
+    preset.validate().unwrap();
+    let json = serde_json::to_string(&preset).unwrap();
+    assert_eq!(serde_json::from_str::<NetsConfig>(&json).unwrap(), preset);
+    // A configuration written before the options existed reads as today's blocks.
+    let mut old = serde_json::to_value(NetsConfig::small()).unwrap();
+    let extractor = old["extractor"].as_object_mut().unwrap();
+    for field in ["transition", "final_blocks", "mlp_after_blocks"] {
+        assert!(extractor.remove(field).is_some(), "{field}");
+    }
+    assert_eq!(
+        serde_json::from_value::<NetsConfig>(old).unwrap(),
+        NetsConfig::small()
+    );
+    // Heads only constrain the dot-product final blocks.
+    let mut odd = preset;
+    odd.extractor.heads = 3;
+    odd.validate().unwrap();
+    odd.extractor.final_blocks = FinalBlockKind::DotProduct;
+    assert!(matches!(odd.validate(), Err(NetsError::InvalidConfig(m)) if m.contains("heads")));
+    // And a checkpoint of the preset loads to the same function.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nets.safetensors");
+    let nets = PoseNets::new(preset, 13, &Device::Cpu).unwrap();
+    nets.save(&path).unwrap();
+    let loaded = PoseNets::load(&path, &Device::Cpu).unwrap();
+    assert_eq!(loaded.config(), &preset);
+    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let a = nets.extractor().extract(&tokens, 0).unwrap();
+    let b = loaded.extractor().extract(&tokens, 0).unwrap();
+    assert_eq!(max_diff(a.features(), b.features()), 0.0);
+}
+
+#[test]
+fn transition_attention_between_widths_reaches_every_parameter() {
+    let dev = Device::Cpu;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut coordinate = || rng.random_range(-0.5..0.5);
+    let points: Vec<DVec3> = (0..40)
+        .map(|_| DVec3::new(coordinate(), coordinate(), coordinate()))
+        .collect();
+    let centres = farthest_point_sampling(&points, 10, 0).unwrap().indices;
+    let sampled: Vec<DVec3> = centres.iter().map(|&i| points[i as usize]).collect();
+    let knn = KnnIndex::new(&points).unwrap().query(&sampled, 6).unwrap();
+    let nbrs = Neighbourhood::from_knn(&knn, 0.1, &dev).unwrap();
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+    let layer = TransitionAttention::new(8, 12, NormKind::Layer, vb.pp("down")).unwrap();
+    let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (40, 8), &dev).unwrap()).unwrap();
+    let y = layer
+        .forward(
+            &x,
+            &vertices_tensor(&points),
+            &vertices_tensor(&sampled),
+            &Tensor::new(centres.as_slice(), &dev).unwrap(),
+            &nbrs,
+        )
+        .unwrap();
+    assert_eq!(y.dims(), [10, 12]);
+    // The output is normalized, so weight it: a plain sum of squares has no gradient.
+    let weights = Tensor::randn(0f32, 1.0, (10, 12), &dev).unwrap();
+    let grads = y
+        .mul(&weights)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let data = varmap.data().lock().unwrap();
+    assert!(data.contains_key("down.skip.weight"));
+    let live = |t: &Tensor| {
+        grads.get(t).is_some_and(|g| {
+            g.abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+                > 0.0
+        })
+    };
+    let dead: Vec<&String> = data
+        .iter()
+        .filter(|(_, v)| !live(v.as_tensor()))
+        .map(|(n, _)| n)
+        .collect();
+    assert!(dead.is_empty(), "parameters without gradient: {dead:?}");
+    assert!(live(x.as_tensor()));
+}
+
+#[test]
+fn complete_neighbourhood_lists_every_point_for_every_point() {
+    let dev = Device::Cpu;
+    let all = Neighbourhood::complete(4, 2.0, &dev).unwrap();
+    assert_eq!((all.queries(), all.k()), (4, 4));
+    let rows: Vec<u32> = all.indices().to_vec1().unwrap();
+    assert_eq!(rows, [0, 1, 2, 3].repeat(4));
+    let p = Tensor::new(
+        &[[0f32, 0., 0.], [2., 0., 0.], [0., 4., 0.], [0., 0., 6.]],
+        &dev,
+    )
+    .unwrap();
+    let offsets = all.offsets(&p, &p).unwrap();
+    assert_eq!(offsets.dims(), [4, 4, 3]);
+    // (p_3 − p_1) / 2
+    let o: Vec<f32> = offsets.get(1).unwrap().get(3).unwrap().to_vec1().unwrap();
+    assert_eq!(o, [-1.0, 0.0, 3.0]);
 }

@@ -21,7 +21,6 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (template, pose) = fox_frame();
-    let nets = PoseNets::new(config, 42, &Device::Cpu).unwrap();
     let jacobian = config.extractor.tokens == npr_nets::TokenKind::Faces;
     let (tokens, queries, solver, target) = if jacobian {
         let grads = FaceGradients::new(&template).unwrap();
@@ -42,6 +41,9 @@ fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
             target,
         )
     };
+    // Length scales measured on the template at rest, as training does.
+    let config = config.with_length_scales_of(&queries).unwrap();
+    let nets = PoseNets::new(config, 42, &Device::Cpu).unwrap();
     let plan = nets.extractor().plan(tokens.positions(), 0).unwrap();
     let predict = || -> Tensor {
         let latent = nets.extractor().forward(&tokens, &plan).unwrap();

@@ -14,6 +14,7 @@ fn pipeline(c: &mut Criterion) {
         train: body.train.select(&(0..8).collect::<Vec<_>>()).unwrap(),
         held_out: None,
         targets: Vec::new(),
+        out_of_distribution: None,
     };
     let out = tempfile::tempdir().unwrap();
     let mut group = c.benchmark_group("pipeline_small_body");

@@ -29,10 +29,11 @@ pub use atomic::{recover_dir, write_dir_atomically};
 pub use error::{PipelineError, Result};
 pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
 pub use inputs::{PoseSetSource, input_stem, open_template};
-pub use model::{MODEL_FORMAT, PoseModel};
+pub use model::{MODEL_FORMAT, PoseModel, measured_config};
 pub use prepared::PreparedMesh;
 pub use target::TargetTemplate;
 pub use train::{
-    LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainSummary, Trainer, describe,
+    EvalPoses, LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainSummary, Trainer,
+    describe,
 };
 pub use variant::Variant;

@@ -6,14 +6,14 @@ use candle_core::{DType, Device, Tensor};
 use npr_geom::io::obj::{read_obj, write_obj};
 use npr_geom::ops::FaceGradients;
 use npr_geom::{DVec3, TriMesh};
-use npr_nets::{ExtractorPlan, PoseLatent, PoseNets, Tokens};
+use npr_nets::{ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens};
 use serde::{Deserialize, Serialize};
 
 use crate::atomic::write_dir_atomically;
 use crate::{PipelineError, Result, TargetTemplate, Variant};
 
 /// The format tag of a model folder.
-pub const MODEL_FORMAT: &str = "npr-model/1";
+pub const MODEL_FORMAT: &str = "npr-model/2";
 
 const NETS_FILE: &str = "nets.safetensors";
 const SOURCE_FILE: &str = "source.obj";
@@ -227,6 +227,23 @@ impl PoseModel {
         model.provenance = info.provenance;
         Ok(model)
     }
+}
+
+/// `config` with its length scales measured on `template` (as given; prepared here like the
+/// source of a [`PoseModel`]): the rest points its variant tokenizes and queries.
+pub fn measured_config(config: NetsConfig, template: &TriMesh) -> Result<NetsConfig> {
+    let variant = Variant::of(&config).ok_or_else(|| PipelineError::InvalidArgument {
+        name: "config",
+        message: "the token kind and the applier output must be faces/Jacobians or \
+                  vertices/vertices"
+            .into(),
+    })?;
+    let prepared = crate::PreparedMesh::new(template)?;
+    let rest = match variant {
+        Variant::Jacobian => npr_geom::ops::face_centroids(prepared.mesh()),
+        Variant::Vertex => prepared.mesh().positions().to_vec(),
+    };
+    Ok(config.with_length_scales_of(&rest)?)
 }
 
 /// `#N by 3` tensor → points.

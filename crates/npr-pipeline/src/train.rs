@@ -18,16 +18,17 @@ use serde::{Deserialize, Serialize};
 use crate::adam::{Adam, AdamConfig};
 use crate::atomic::{recover_dir, write_dir_atomically};
 use crate::eval::{EvalReport, EvalSet};
-use crate::model::{mean_point, points_tensor, read_json, write_json};
+use crate::model::{mean_point, measured_config, points_tensor, read_json, write_json};
 use crate::{PipelineError, PoseModel, Result, Variant};
 
 /// Format tag of a training state file.
-pub const STATE_FORMAT: &str = "npr-train-state/1";
+pub const STATE_FORMAT: &str = "npr-train-state/2";
 
 /// How to train (everything that changes the result; resuming requires the same values).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
-    /// Network sizes; their token kind and output say the variant.
+    /// Network sizes; their token kind and output say the variant. [`Trainer::new`] replaces
+    /// the length scales with those measured on the source template.
     pub config: NetsConfig,
     /// Optimizer steps.
     pub steps: u64,
@@ -130,6 +131,19 @@ pub struct TrainData {
     pub held_out: Option<PoseSet>,
     /// Target identities with the held-out poses as references (pose-wise aligned).
     pub targets: Vec<PoseSet>,
+    /// Poses from another distribution than the training poses (another sampler), evaluated
+    /// beside the held-out poses so generalization is measured, not assumed.
+    pub out_of_distribution: Option<EvalPoses>,
+}
+
+/// Source poses of the training template to evaluate on, with target identities in the same
+/// poses as references (pose-wise aligned; may be empty).
+#[derive(Clone, Debug)]
+pub struct EvalPoses {
+    /// The source template in the poses.
+    pub source: PoseSet,
+    /// Target identities in the same poses.
+    pub targets: Vec<PoseSet>,
 }
 
 /// One line of `train-log.jsonl`.
@@ -145,6 +159,9 @@ pub struct LogLine {
     pub train_loss: f64,
     /// The evaluation, when there is held-out data.
     pub eval: Option<EvalReport>,
+    /// The evaluation on out-of-distribution poses, when there are some.
+    #[serde(default)]
+    pub out_of_distribution: Option<EvalReport>,
     /// Seconds of training so far (over all resumed runs, evaluation excluded).
     pub train_seconds: f64,
 }
@@ -222,6 +239,7 @@ pub struct Trainer {
     adam: Adam,
     examples: Vec<Example>,
     eval: Option<EvalSet>,
+    ood_eval: Option<EvalSet>,
     out: PathBuf,
     data: DataFingerprint,
     step: u64,
@@ -262,6 +280,12 @@ impl Trainer {
         }
         let mut template = data.train.template().clone();
         template.set_name(data.train.name());
+        // The length scales belong to the model and are measured on its source template, so a
+        // resumed run (same template) measures the same ones.
+        let options = TrainOptions {
+            config: measured_config(options.config, &template)?,
+            ..options
+        };
         let fingerprint = DataFingerprint::of(&data.train);
         let latest = if fresh { None } else { latest_checkpoint(out)? };
         let (nets, state) = match &latest {
@@ -290,6 +314,10 @@ impl Trainer {
             Some(held_out) => Some(EvalSet::new(&model, held_out, &data.targets, None)?),
             None => None,
         };
+        let ood_eval = match &data.out_of_distribution {
+            Some(ood) => Some(EvalSet::new(&model, &ood.source, &ood.targets, None)?),
+            None => None,
+        };
         let step = state.as_ref().map_or(0, |s| s.step);
         let trainer = Self {
             options,
@@ -297,6 +325,7 @@ impl Trainer {
             adam,
             examples,
             eval,
+            ood_eval,
             out: out.to_path_buf(),
             data: fingerprint,
             step,
@@ -460,16 +489,20 @@ impl Trainer {
     /// Evaluates (when there is held-out data), appends the log line and resets the running loss.
     fn log_line(&mut self, bar: &ProgressBar) -> Result<LogLine> {
         bar.set_message("evaluating");
-        let eval = match &self.eval {
-            Some(set) => Some(set.evaluate(&self.model, || {})?),
-            None => None,
+        let evaluate = |set: &Option<EvalSet>| -> Result<Option<EvalReport>> {
+            set.as_ref()
+                .map(|set| set.evaluate(&self.model, || {}))
+                .transpose()
         };
+        let eval = evaluate(&self.eval)?;
+        let out_of_distribution = evaluate(&self.ood_eval)?;
         let line = LogLine {
             step: self.step,
             epoch: (self.step * self.options.batch as u64) as f64 / self.examples.len() as f64,
             lr: self.options.lr_at(self.step.saturating_sub(1)),
             train_loss: self.loss_sum / self.loss_count.max(1) as f64,
             eval,
+            out_of_distribution,
             train_seconds: self.train_seconds,
         };
         self.loss_sum = 0.0;
@@ -570,6 +603,15 @@ pub fn describe(line: &LogLine) -> String {
                 eval.transfer().pmd * 1e3,
                 eval.no_transfer().pmd * 1e3
             ));
+        }
+    }
+    if let Some(ood) = &line.out_of_distribution {
+        s.push_str(&format!(
+            "  out-of-distribution PMD {:.4}e-3",
+            ood.reconstruction.pmd * 1e3
+        ));
+        if !ood.targets.is_empty() {
+            s.push_str(&format!(" (transfer {:.4}e-3)", ood.transfer().pmd * 1e3));
         }
     }
     s

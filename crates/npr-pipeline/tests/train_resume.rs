@@ -16,6 +16,7 @@ fn data() -> TrainData {
         train: first(&body.train, 6),
         held_out: Some(first(&body.test_source, 2)),
         targets: body.tests.iter().map(|t| first(t, 2)).collect(),
+        out_of_distribution: None,
     }
 }
 

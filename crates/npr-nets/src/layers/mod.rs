@@ -14,6 +14,7 @@ mod mlp;
 mod norm;
 mod point_attention;
 mod softmax;
+mod transition_attention;
 mod transition_down;
 
 pub use cross_attention::{CrossAttention, CrossAttentionInput};
@@ -23,18 +24,22 @@ pub use mlp::{Mlp, ResidualMlp};
 pub use norm::{Norm, NormKind};
 pub use point_attention::VectorAttention;
 pub use softmax::neighbour_softmax;
+pub use transition_attention::TransitionAttention;
 pub use transition_down::{Pooling, TransitionDown};
 
 use candle_core::{Device, Result, Tensor};
 
 /// `k` neighbours of each of `#Q` query points, as a flat `#Q·k` u32 index tensor for
-/// `index_select`; row `q` lists its neighbours nearest first.
+/// `index_select`; row `q` lists its neighbours (nearest first when they come from a kNN query;
+/// the layers do not depend on the order).
 ///
-/// It also carries the length scale of its offsets (the mean non-zero neighbour distance):
-/// [`Neighbourhood::offsets`] are divided by it so positional MLPs see O(1) inputs at every
-/// level. Unscaled, offsets in a unit cube are a few hundredths, the positional MLPs' biases
-/// drown them and training barely moves (measured: the Fox overfit stalled at a 1.5× error
-/// reduction after 200 steps).
+/// It also carries the length scale of its offsets: [`Neighbourhood::offsets`] are divided by
+/// it so positional MLPs see O(1) inputs at every level. Unscaled, offsets in a unit cube are a
+/// few hundredths, the positional MLPs' biases drown them and training barely moves (measured:
+/// the Fox overfit stalled at a 1.5× error reduction after 200 steps). The scale is a fixed
+/// number of the model ([`crate::ExtractorScales`], [`crate::ApplierConfig::length_scale`],
+/// measured once with [`mean_neighbour_distance`] on the source template at rest), never a
+/// statistic of the current input: a point's output must not depend on the other points.
 #[derive(Clone, Debug)]
 pub struct Neighbourhood {
     indices: Tensor,
@@ -42,6 +47,17 @@ pub struct Neighbourhood {
     queries: usize,
     k: usize,
     scale: f64,
+}
+
+/// The mean non-zero neighbour distance of a kNN result (1 when every distance is zero): the
+/// length scale [`crate::NetsConfig::with_length_scales_of`] measures.
+pub fn mean_neighbour_distance(n: &npr_geom::sampling::Neighbours) -> f64 {
+    let (sum, count) = n
+        .distances
+        .iter()
+        .filter(|&&d| d > 0.0)
+        .fold((0.0, 0usize), |(s, c), &d| (s + d, c + 1));
+    if count == 0 { 1.0 } else { sum / count as f64 }
 }
 
 impl Neighbourhood {
@@ -66,15 +82,20 @@ impl Neighbourhood {
         })
     }
 
-    /// From npr-geom's k-nearest-neighbour result, scaled by its mean non-zero distance.
-    pub fn from_knn(n: &npr_geom::sampling::Neighbours, device: &Device) -> Result<Self> {
-        let (sum, count) = n
-            .distances
-            .iter()
-            .filter(|&&d| d > 0.0)
-            .fold((0.0, 0usize), |(s, c), &d| (s + d, c + 1));
-        let scale = if count == 0 { 1.0 } else { sum / count as f64 };
+    /// From npr-geom's k-nearest-neighbour result, offsets divided by `scale`.
+    pub fn from_knn(
+        n: &npr_geom::sampling::Neighbours,
+        scale: f64,
+        device: &Device,
+    ) -> Result<Self> {
         Self::new(&n.indices, n.k, scale, device)
+    }
+
+    /// Every one of `n` points has all `n` points as its neighbours, in index order (`k = n`;
+    /// full attention, the authors' `group_all`), offsets divided by `scale`.
+    pub fn complete(n: usize, scale: f64, device: &Device) -> Result<Self> {
+        let indices: Vec<u32> = (0..n).flat_map(|_| 0..n as u32).collect();
+        Self::new(&indices, n, scale, device)
     }
 
     /// Number of query points `#Q`.
