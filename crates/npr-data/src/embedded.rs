@@ -11,7 +11,7 @@
 //! | `test-source.poseset.gz` | default identity at rest | the first [`TEST_POSES`] test poses |
 //! | `test-00.poseset.gz` | test identity 00 (close) at rest | the same test poses (ground truth) |
 //! | `test-10.poseset.gz` | test identity 10 (first wide one) at rest | the same test poses |
-//! | `ood-source.poseset.gz` | default identity at rest | the first [`OOD_POSES`] out-of-distribution poses ([`SamplerKind::Wide`](crate::anny::SamplerKind::Wide)) |
+//! | `ood-source.poseset.gz` | default identity at rest | the first [`OOD_POSES`] out-of-distribution poses ([`SamplerKind::Wide`]) |
 //! | `ood-00.poseset.gz`, `ood-10.poseset.gz` | test identities 00 and 10 at rest | the same out-of-distribution poses (ground truth) |
 //!
 //! `identities.json` lists the seeds and the two identities' parameters.

@@ -57,6 +57,7 @@ pub const MAIN_JOINT_LIMITS: [JointLimit; 19] = [
 /// twist; elbows and knees bend to 120°; hips flex to 95° and abduct to 45°; spine, neck and
 /// head bend and twist about half as far again; wrists and ankles go further. Adduction of the
 /// legs stays at the main 10° (thighs already touch at rest; leg through leg is not checked).
+#[rustfmt::skip] // one joint a line, as in MAIN_JOINT_LIMITS
 pub const WIDE_JOINT_LIMITS: [JointLimit; 19] = [
     limit("spine05", [-15.0, 30.0], [-15.0, 15.0], [-12.0, 12.0]),
     limit("spine03", [-12.0, 22.0], [-15.0, 15.0], [-12.0, 12.0]),
@@ -65,18 +66,8 @@ pub const WIDE_JOINT_LIMITS: [JointLimit; 19] = [
     limit("head", [-20.0, 30.0], [-30.0, 30.0], [-15.0, 15.0]),
     limit("clavicle.L", [-10.0, 25.0], [-8.0, 8.0], [-15.0, 15.0]),
     limit("clavicle.R", [-25.0, 10.0], [-8.0, 8.0], [-15.0, 15.0]),
-    limit(
-        "upperarm01.L",
-        [-130.0, 40.0],
-        [-60.0, 60.0],
-        [-110.0, 25.0],
-    ),
-    limit(
-        "upperarm01.R",
-        [-130.0, 40.0],
-        [-60.0, 60.0],
-        [-25.0, 110.0],
-    ),
+    limit("upperarm01.L", [-130.0, 40.0], [-60.0, 60.0], [-110.0, 25.0]),
+    limit("upperarm01.R", [-130.0, 40.0], [-60.0, 60.0], [-25.0, 110.0]),
     limit("lowerarm01.L", [-120.0, 0.0], [-35.0, 35.0], [-5.0, 5.0]),
     limit("lowerarm01.R", [-120.0, 0.0], [-35.0, 35.0], [-5.0, 5.0]),
     limit("wrist.L", [-60.0, 60.0], [-15.0, 15.0], [-25.0, 25.0]),
