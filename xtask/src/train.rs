@@ -226,20 +226,30 @@ fn run_name(args: &TrainArgs, data: &TrainData) -> String {
 }
 
 fn report_eval(line: &npr_pipeline::LogLine) {
-    let Some(eval) = &line.eval else { return };
-    println!(
-        "PMD (×10⁻³, unit-cube frames) on {} held-out poses: reconstruction {:.4}",
-        eval.reconstruction.count,
-        eval.reconstruction.pmd * 1e3
-    );
-    for t in &eval.targets {
+    let sets = [
+        ("held-out", &line.eval),
+        ("out-of-distribution", &line.out_of_distribution),
+    ];
+    for (what, eval) in sets {
+        let Some(eval) = eval else { continue };
         println!(
-            "  → {:<12} transfer {:.4}  (no transfer {:.4}; mean vertex distance {:.4} vs {:.4} ×10⁻²)",
-            t.name,
-            t.transfer.pmd * 1e3,
-            t.no_transfer.pmd * 1e3,
-            t.transfer.mean_distance * 1e2,
-            t.no_transfer.mean_distance * 1e2
+            "PMD (×10⁻³, unit-cube frames) on {} {what} poses: reconstruction {:.4}, inverted \
+             faces {:.3} %",
+            eval.reconstruction.count,
+            eval.reconstruction.pmd * 1e3,
+            eval.reconstruction_flips.total.inverted_fraction() * 1e2
         );
+        for t in &eval.targets {
+            println!(
+                "  → {:<12} transfer {:.4}  (no transfer {:.4}; mean vertex distance {:.4} vs \
+                 {:.4} ×10⁻²; inverted faces {:.3} %)",
+                t.name,
+                t.transfer.pmd * 1e3,
+                t.no_transfer.pmd * 1e3,
+                t.transfer.mean_distance * 1e2,
+                t.no_transfer.mean_distance * 1e2,
+                t.flips.total.inverted_fraction() * 1e2
+            );
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! Evaluation of a model on held-out source poses and on target identities with references.
 
 use npr_data::PoseSet;
-use npr_eval::{ErrorSummary, VertexErrors};
+use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
 use npr_geom::TriMesh;
 use serde::{Deserialize, Serialize};
 
@@ -12,6 +12,7 @@ use crate::{PipelineError, PoseModel, PreparedMesh, Result, TargetTemplate};
 pub struct EvalTarget {
     target: TargetTemplate,
     references: Vec<TriMesh>,
+    flips: FlipCounter,
 }
 
 impl EvalTarget {
@@ -77,6 +78,7 @@ impl EvalSet {
                     .map(|p| prepared.prepare_pose(p))
                     .collect::<Result<_>>()?;
                 Ok(EvalTarget {
+                    flips: FlipCounter::new(prepared.mesh()),
                     target: TargetTemplate::from_prepared(prepared, model.variant())?,
                     references,
                 })
@@ -102,6 +104,8 @@ impl EvalSet {
     /// the references. `on_pose` is called after each source pose (for progress).
     pub fn evaluate(&self, model: &PoseModel, mut on_pose: impl FnMut()) -> Result<EvalReport> {
         let mut reconstruction = ErrorSummary::default();
+        let mut reconstruction_flips = FlipSummary::default();
+        let source_flips = FlipCounter::new(model.source().prepared().mesh());
         let mut targets: Vec<TargetReport> = self
             .targets
             .iter()
@@ -109,18 +113,21 @@ impl EvalSet {
                 name: t.target.name().into(),
                 transfer: ErrorSummary::default(),
                 no_transfer: ErrorSummary::default(),
+                flips: FlipSummary::default(),
             })
             .collect();
         for (i, pose) in self.source_poses.iter().enumerate() {
             let latent = model.extract_prepared(pose)?;
             let rebuilt = model.decode(&latent, model.source())?;
             reconstruction.push(&VertexErrors::between(&rebuilt, pose)?);
+            reconstruction_flips.push(&source_flips.report(&rebuilt)?);
             for (t, report) in self.targets.iter().zip(&mut targets) {
                 let reference = &t.references[i];
                 let predicted = model.decode(&latent, &t.target)?;
                 report
                     .transfer
                     .push(&VertexErrors::between(&predicted, reference)?);
+                report.flips.push(&t.flips.report(&predicted)?);
                 report.no_transfer.push(&VertexErrors::between(
                     t.target.prepared().mesh(),
                     reference,
@@ -130,6 +137,7 @@ impl EvalSet {
         }
         Ok(EvalReport {
             reconstruction,
+            reconstruction_flips,
             targets,
         })
     }
@@ -161,6 +169,10 @@ pub struct TargetReport {
     pub transfer: ErrorSummary,
     /// The target template at rest against the references (the floor any transfer must beat).
     pub no_transfer: ErrorSummary,
+    /// Faces of the transferred poses turned inside out against the target template
+    /// ([`npr_eval::flipped_faces`]).
+    #[serde(default)]
+    pub flips: FlipSummary,
 }
 
 /// Errors of a model on an [`EvalSet`] (unit-cube frames; PMD in squared unit-cube lengths).
@@ -168,6 +180,9 @@ pub struct TargetReport {
 pub struct EvalReport {
     /// Source poses decoded on the source template.
     pub reconstruction: ErrorSummary,
+    /// Faces of the reconstructions turned inside out against the source template.
+    #[serde(default)]
+    pub reconstruction_flips: FlipSummary,
     /// Per target.
     pub targets: Vec<TargetReport>,
 }

@@ -78,6 +78,22 @@ fn killed_run_resumes_bit_for_bit() {
     assert_eq!(resumed.resumed_from(), 2);
     let summary = resumed.run(&RUN).unwrap();
     assert_eq!((summary.resumed_from, summary.steps), (2, 6));
+    // Every evaluated transfer is also checked face by face for inverted faces.
+    let eval = summary.last.as_ref().and_then(|l| l.eval.as_ref()).unwrap();
+    let faces = data.train.face_count();
+    assert_eq!(eval.reconstruction_flips.meshes, 2);
+    assert_eq!(eval.reconstruction_flips.total.faces, 2 * faces);
+    for t in &eval.targets {
+        assert_eq!(t.flips.meshes, 2, "{}", t.name);
+        // The test identities share the source's topology; after 6 steps the transfers are
+        // still close to the template, so hardly a face is inside out.
+        assert_eq!(t.flips.total.faces, 2 * faces, "{}", t.name);
+        assert!(
+            t.flips.total.inverted * 100 <= t.flips.total.faces,
+            "{:?}",
+            t.flips
+        );
+    }
 
     assert_eq!(
         weights(&straight),
