@@ -1,5 +1,7 @@
-//! Network sizes: [`NetsConfig::default`] is the authors' configuration, [`NetsConfig::small`]
-//! one that trains on a 2-core CPU in minutes.
+//! Network sizes: [`NetsConfig::default`] is the authors' configuration (with the project's
+//! blocks in g; [`NetsConfig::with_authors_blocks`] switches to theirs), [`NetsConfig::small`]
+//! one that trains on a 2-core CPU in minutes, [`NetsConfig::small_authors`] small with the
+//! authors' blocks and K = 100.
 
 use serde::{Deserialize, Serialize};
 
@@ -128,7 +130,7 @@ pub struct ExtractorConfig {
     pub keypoints: usize,
     /// Full self-attention blocks over the keypoints (3).
     pub full_attention_blocks: usize,
-    /// Heads of those blocks.
+    /// Heads of those blocks ([`FinalBlockKind::DotProduct`] only).
     pub heads: usize,
     /// Normalization of every block.
     pub norm: NormKind,
