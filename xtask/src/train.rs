@@ -90,17 +90,21 @@ pub fn nets_config(name: &str) -> Result<NetsConfig> {
     })
 }
 
+/// How `--poses` and `--train-poses` are read (OBJ template name, glTF frames per clip).
+fn pose_source(args: &TrainArgs) -> PoseSetSource {
+    PoseSetSource {
+        obj_template: args.template.clone(),
+        frames_per_clip: args.frames_per_clip,
+    }
+}
+
 /// The training data named by the arguments.
 pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
     let Some(path) = &args.poses else {
         let body = npr_data::embedded::default_body()?;
         let train = match &args.train_poses {
             Some(path) => {
-                let set = PoseSetSource {
-                    obj_template: args.template.clone(),
-                    frames_per_clip: args.frames_per_clip,
-                }
-                .open(path)?;
+                let set = pose_source(args).open(path)?;
                 body.train
                     .template()
                     .check_same_connectivity(set.template())
@@ -125,11 +129,7 @@ pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
             }),
         });
     };
-    let source = PoseSetSource {
-        obj_template: args.template.clone(),
-        frames_per_clip: args.frames_per_clip,
-    };
-    let set = source.open(path)?;
+    let set = pose_source(args).open(path)?;
     if args.held_out >= set.len() {
         bail!(
             "--held-out {} leaves no training pose: {} has {} poses",

@@ -33,8 +33,6 @@ pub struct ExtractorPlan {
     /// `#M` u32: the level-0 row each level-1 point was sampled from, and the level-1 row of
     /// each keypoint (the centres' own features for [`TransitionAttention`]).
     centres: [Tensor; 2],
-    /// Every keypoint to all K keypoints (the final blocks of [`FinalBlockKind::Vector`]).
-    complete: Neighbourhood,
 }
 
 impl ExtractorPlan {
@@ -194,24 +192,26 @@ impl Transition {
 #[derive(Clone, Debug)]
 enum FinalBlock {
     DotProduct(FullAttention),
-    /// Vector attention over all keypoints, then a residual MLP.
+    /// Vector attention over all keypoints, then a residual MLP. `complete` (every keypoint to
+    /// all K) depends only on K and the keypoint length scale, so it is built once with the
+    /// block, not per input.
     Vector {
         attn: VectorAttention,
         mlp: ResidualMlp,
+        complete: Neighbourhood,
     },
 }
 
 impl FinalBlock {
-    /// `x  #K by D` at `p  #K by 3`, `complete` every keypoint to all → `#K by D`.
-    fn forward(
-        &self,
-        x: &Tensor,
-        p: &Tensor,
-        complete: &Neighbourhood,
-    ) -> candle_core::Result<Tensor> {
+    /// `x  #K by D` at `p  #K by 3` → `#K by D`.
+    fn forward(&self, x: &Tensor, p: &Tensor) -> candle_core::Result<Tensor> {
         match self {
             Self::DotProduct(block) => block.forward(x, p),
-            Self::Vector { attn, mlp } => mlp.forward(&attn.forward(x, p, complete)?),
+            Self::Vector {
+                attn,
+                mlp,
+                complete,
+            } => mlp.forward(&attn.forward(x, p, complete)?),
         }
     }
 }
@@ -284,6 +284,12 @@ impl PoseExtractor {
                 FinalBlockKind::Vector => FinalBlock::Vector {
                     attn: VectorAttention::new(d, norm, vb.pp("attn"))?,
                     mlp: ResidualMlp::new(d, 2 * d, norm, vb.pp("mlp"))?,
+                    // Every plan has exactly K keypoints (`Levels::sample`).
+                    complete: Neighbourhood::complete(
+                        config.keypoints,
+                        config.length_scales.keypoints,
+                        vb.device(),
+                    )?,
                 },
             })
         };
@@ -344,7 +350,6 @@ impl PoseExtractor {
             within: [wrap(w0, s.input)?, wrap(w1, s.mid)?, wrap(w2, s.keypoints)?],
             down: [wrap(d1, s.down_mid)?, wrap(d2, s.down_keypoints)?],
             centres: [rows(c1)?, rows(c2)?],
-            complete: Neighbourhood::complete(p2.len(), s.keypoints, dev)?,
             keypoints: levels.points[2].clone(),
             input: levels.input,
         })
@@ -386,7 +391,7 @@ impl PoseExtractor {
         let x = self.block2.forward(&self.mlp2.forward(&x)?, p2, n2)?;
         let mut x = maybe(&self.post2, x)?;
         for block in &self.full {
-            x = block.forward(&x, p2, &plan.complete)?;
+            x = block.forward(&x, p2)?;
         }
         let global = self.global_code(&x)?;
         PoseLatent::new(p2.clone(), x, global, self.config.latent_dim)

@@ -34,6 +34,7 @@ impl EvalTarget {
 #[derive(Clone, Debug)]
 pub struct EvalSet {
     source_poses: Vec<TriMesh>,
+    source_flips: FlipCounter,
     targets: Vec<EvalTarget>,
 }
 
@@ -86,6 +87,7 @@ impl EvalSet {
             .collect::<Result<_>>()?;
         Ok(Self {
             source_poses,
+            source_flips: FlipCounter::new(source_prepared.mesh()),
             targets,
         })
     }
@@ -105,7 +107,6 @@ impl EvalSet {
     pub fn evaluate(&self, model: &PoseModel, mut on_pose: impl FnMut()) -> Result<EvalReport> {
         let mut reconstruction = ErrorSummary::default();
         let mut reconstruction_flips = FlipSummary::default();
-        let source_flips = FlipCounter::new(model.source().prepared().mesh());
         let mut targets: Vec<TargetReport> = self
             .targets
             .iter()
@@ -120,7 +121,7 @@ impl EvalSet {
             let latent = model.extract_prepared(pose)?;
             let rebuilt = model.decode(&latent, model.source())?;
             reconstruction.push(&VertexErrors::between(&rebuilt, pose)?);
-            reconstruction_flips.push(&source_flips.report(&rebuilt)?);
+            reconstruction_flips.push(&self.source_flips.report(&rebuilt)?);
             for (t, report) in self.targets.iter().zip(&mut targets) {
                 let reference = &t.references[i];
                 let predicted = model.decode(&latent, &t.target)?;

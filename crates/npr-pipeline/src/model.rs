@@ -229,21 +229,16 @@ impl PoseModel {
     }
 }
 
-/// `config` with its length scales measured on `template` (as given; prepared here like the
-/// source of a [`PoseModel`]): the rest points its variant tokenizes and queries.
-pub fn measured_config(config: NetsConfig, template: &TriMesh) -> Result<NetsConfig> {
-    let variant = Variant::of(&config).ok_or_else(|| PipelineError::InvalidArgument {
-        name: "config",
-        message: "the token kind and the applier output must be faces/Jacobians or \
-                  vertices/vertices"
-            .into(),
-    })?;
+/// `config` (of `variant`) with its length scales measured on `template` (as given; prepared
+/// here like the source of a [`PoseModel`]): at the rest points the variant tokenizes and
+/// queries ([`Variant::queries`]).
+pub fn measured_config(
+    config: NetsConfig,
+    variant: Variant,
+    template: &TriMesh,
+) -> Result<NetsConfig> {
     let prepared = crate::PreparedMesh::new(template)?;
-    let rest = match variant {
-        Variant::Jacobian => npr_geom::ops::face_centroids(prepared.mesh()),
-        Variant::Vertex => prepared.mesh().positions().to_vec(),
-    };
-    Ok(config.with_length_scales_of(&rest)?)
+    Ok(config.with_length_scales_of(&variant.queries(prepared.mesh()))?)
 }
 
 /// `#N by 3` tensor → points.

@@ -1,6 +1,5 @@
 //! A target template ready to receive poses: its queries and, for Jacobians, its Poisson solver.
 
-use npr_geom::ops::face_centroids;
 use npr_geom::{DVec3, TriMesh};
 use npr_poisson::{NullSpace, PoissonSolver};
 
@@ -30,12 +29,10 @@ impl TargetTemplate {
     /// [`TargetTemplate::new`] for an already prepared template.
     pub fn from_prepared(prepared: PreparedMesh, variant: Variant) -> Result<Self> {
         let mesh = prepared.mesh();
-        let (queries, solver) = match variant {
-            Variant::Jacobian => (
-                face_centroids(mesh),
-                Some(PoissonSolver::new(mesh, NullSpace::default())?),
-            ),
-            Variant::Vertex => (mesh.positions().to_vec(), None),
+        let queries = variant.queries(mesh);
+        let solver = match variant {
+            Variant::Jacobian => Some(PoissonSolver::new(mesh, NullSpace::default())?),
+            Variant::Vertex => None,
         };
         Ok(Self {
             prepared,

@@ -42,6 +42,15 @@ impl Variant {
         config
     }
 
+    /// The points the pose applier queries on a (prepared) template `mesh`: its face centroids
+    /// (Jacobian variant, `#F by 3`) or its vertices (vertex variant, `#V by 3`).
+    pub fn queries(self, mesh: &npr_geom::TriMesh) -> Vec<npr_geom::DVec3> {
+        match self {
+            Variant::Jacobian => npr_geom::ops::face_centroids(mesh),
+            Variant::Vertex => mesh.positions().to_vec(),
+        }
+    }
+
     /// The variant a network configuration implements, if it is one of the two.
     pub fn of(config: &NetsConfig) -> Option<Self> {
         use npr_nets::{ApplierOutput as O, TokenKind as T};
