@@ -11,15 +11,19 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-/// A `VarBuilder` backend creating seeded parameters in a [`VarMap`].
-pub(crate) struct SeededInit {
+/// A `VarBuilder` backend creating seeded parameters in a [`VarMap`]: every parameter is drawn
+/// from a ChaCha8 stream keyed by the seed and its full name, so the same seed gives the same
+/// weights whatever order the layers are built in. Public for networks built beside
+/// [`crate::PoseNets`] (the refinement α of npr-refine) that want the same guarantee.
+pub struct SeededInit {
     varmap: VarMap,
     seed: u64,
 }
 
 impl SeededInit {
-    /// A `VarBuilder` whose parameters land in `varmap`, drawn from `seed`.
-    pub(crate) fn var_builder(varmap: &VarMap, seed: u64, device: &Device) -> VarBuilder<'static> {
+    /// A `VarBuilder` whose parameters land in `varmap`, drawn from `seed` (f32, on `device`);
+    /// a parameter already in `varmap` is returned as it is.
+    pub fn var_builder(varmap: &VarMap, seed: u64, device: &Device) -> VarBuilder<'static> {
         VarBuilder::from_backend(
             Box::new(Self {
                 varmap: varmap.clone(),

@@ -20,6 +20,9 @@
 //!   (solve with npr-poisson) or vertex positions `#V by 3`.
 //! - [`PoseNets`]: both with one parameter map, seeded initialization and safetensors
 //!   checkpoints with the [`NetsConfig`] beside them as JSON.
+//! - For the code that trains them: [`Adam`] with saveable moments (exact resume) and
+//!   [`write_dir_atomically`] for checkpoint folders, shared by the trainer (npr-pipeline) and the
+//!   per-identity refinement (npr-refine).
 //!
 //! Positional inputs (`p_i − p_j`, `q − z_j`) are divided by fixed length scales of the model
 //! ([`ExtractorScales`], [`ApplierConfig::length_scale`]), measured once on the source template
@@ -37,23 +40,28 @@
 //! couple points and stays defined for the small sets of the last levels.
 
 mod applier;
+mod atomic;
 mod config;
 mod error;
 mod extractor;
 mod init;
 mod latent;
 mod model;
+mod optim;
 mod tokens;
 
 pub mod layers;
 
 pub use applier::PoseApplier;
+pub use atomic::{recover_dir, write_dir_atomically};
 pub use config::{
     ApplierConfig, ApplierOutput, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig,
     TokenKind, TransitionKind,
 };
 pub use error::{NetsError, Result};
 pub use extractor::{ExtractorPlan, PoseExtractor};
+pub use init::SeededInit;
 pub use latent::PoseLatent;
 pub use model::{CHECKPOINT_FORMAT, PoseNets};
+pub use optim::{Adam, AdamConfig};
 pub use tokens::Tokens;

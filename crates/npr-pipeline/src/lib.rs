@@ -13,8 +13,6 @@
 //! - [`EvalSet`]: PMD of reconstructions and transfers against references, next to the
 //!   no-transfer floor.
 
-mod adam;
-mod atomic;
 mod error;
 mod eval;
 mod inputs;
@@ -24,12 +22,11 @@ mod target;
 mod train;
 mod variant;
 
-pub use adam::{Adam, AdamConfig};
-pub use atomic::{recover_dir, write_dir_atomically};
 pub use error::{PipelineError, Result};
 pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
 pub use inputs::{PoseSetSource, input_stem, open_template};
 pub use model::{MODEL_FORMAT, PoseModel, measured_config};
+pub use npr_nets::{Adam, AdamConfig, recover_dir, write_dir_atomically};
 pub use prepared::PreparedMesh;
 pub use target::TargetTemplate;
 pub use train::{

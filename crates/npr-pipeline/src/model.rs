@@ -6,10 +6,9 @@ use candle_core::{DType, Device, Tensor};
 use npr_geom::io::obj::{read_obj, write_obj};
 use npr_geom::ops::FaceGradients;
 use npr_geom::{DVec3, TriMesh};
-use npr_nets::{ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens};
+use npr_nets::{ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens, write_dir_atomically};
 use serde::{Deserialize, Serialize};
 
-use crate::atomic::write_dir_atomically;
 use crate::{PipelineError, Result, TargetTemplate, Variant};
 
 /// The format tag of a model folder.

@@ -9,14 +9,15 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::PoseSet;
-use npr_nets::{ExtractorPlan, NetsConfig, PoseNets, Tokens};
+use npr_nets::{
+    Adam, AdamConfig, ExtractorPlan, NetsConfig, PoseNets, Tokens, recover_dir,
+    write_dir_atomically,
+};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::adam::{Adam, AdamConfig};
-use crate::atomic::{recover_dir, write_dir_atomically};
 use crate::eval::{EvalReport, EvalSet};
 use crate::model::{mean_point, measured_config, points_tensor, read_json, write_json};
 use crate::{PipelineError, PoseModel, Result, Variant};

@@ -1,6 +1,8 @@
 //! Adam whose state can be saved and restored exactly, so a resumed run continues bit for bit.
 //!
-//! candle-nn's `AdamW` keeps its moments private; a checkpoint needs them.
+//! candle-nn's `AdamW` keeps its moments private; a checkpoint needs them. Used by the trainer of
+//! g and h (npr-pipeline) and by the per-identity refinement (npr-refine), so it lives here,
+//! below both.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -10,7 +12,7 @@ use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
-use crate::{PipelineError, Result};
+use crate::{NetsError, Result};
 
 /// Adam's hyper-parameters (Kingma & Ba; no weight decay, as the authors train).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -120,36 +122,45 @@ impl Adam {
     }
 
     /// Restores moments saved by [`Adam::save`] and the step count; every parameter must be
-    /// present with its shape.
+    /// present with its shape and nothing else may be stored, or the error is
+    /// [`NetsError::CheckpointMismatch`] (the state of other networks) and nothing changes.
     pub fn load(&mut self, path: &Path, steps: u64) -> Result<()> {
         let device = match self.slots.values().next() {
             Some(slot) => slot.var.device().clone(),
             None => return Ok(()),
         };
         let mut stored = candle_core::safetensors::load(path, &device)?;
-        for (name, slot) in self.slots.iter_mut() {
-            for (prefix, moment) in [("m", &mut slot.m), ("v", &mut slot.v)] {
+        let (mut missing, mut mismatched) = (Vec::new(), Vec::new());
+        let mut restored = Vec::with_capacity(2 * self.slots.len());
+        for (name, slot) in &self.slots {
+            for (prefix, moment) in [("m", &slot.m), ("v", &slot.v)] {
                 let key = format!("{prefix}.{name}");
-                let t = stored
-                    .remove(&key)
-                    .ok_or_else(|| PipelineError::BadCheckpoint {
-                        path: path.to_path_buf(),
-                        message: format!(
-                            "optimizer state lacks {key}; the checkpoint is from other networks, \
-                         start over with --fresh"
-                        ),
-                    })?;
-                if t.shape() != moment.shape() {
-                    return Err(PipelineError::BadCheckpoint {
-                        path: path.to_path_buf(),
-                        message: format!(
-                            "optimizer state {key} has shape {:?}, the parameter has {:?}",
-                            t.dims(),
-                            moment.dims()
-                        ),
-                    });
+                match stored.remove(&key) {
+                    None => missing.push(key),
+                    Some(t) if t.shape() != moment.shape() => mismatched.push(format!(
+                        "{key}: expected {:?}, found {:?}",
+                        moment.dims(),
+                        t.dims()
+                    )),
+                    Some(t) => restored.push(t),
                 }
-                *moment = t;
+            }
+        }
+        let mut unexpected: Vec<String> = stored.into_keys().collect();
+        unexpected.sort();
+        if !(missing.is_empty() && mismatched.is_empty() && unexpected.is_empty()) {
+            // The optimizer state of other networks: the caller's checkpoint must be discarded.
+            return Err(NetsError::CheckpointMismatch {
+                path: path.to_path_buf(),
+                missing,
+                unexpected,
+                mismatched,
+            });
+        }
+        let mut restored = restored.into_iter();
+        for slot in self.slots.values_mut() {
+            for moment in [&mut slot.m, &mut slot.v] {
+                *moment = restored.next().expect("one tensor per moment");
             }
         }
         self.steps = steps;
@@ -157,11 +168,10 @@ impl Adam {
     }
 }
 
-fn poisoned() -> PipelineError {
-    PipelineError::InvalidArgument {
-        name: "parameters",
-        message: "the parameter map's lock is poisoned (a thread panicked while holding it)".into(),
-    }
+fn poisoned() -> NetsError {
+    NetsError::InvalidConfig(
+        "the parameter map's lock is poisoned (a thread panicked while holding it)".into(),
+    )
 }
 
 #[cfg(test)]
@@ -205,5 +215,43 @@ mod tests {
             "{straight:?}"
         );
         assert_eq!(straight, run(Some(117)));
+    }
+
+    /// The moments of other networks are refused, naming what differs.
+    #[test]
+    fn refuses_other_parameters() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("adam.safetensors");
+        let make = |name: &str, n: usize| {
+            let varmap = VarMap::new();
+            varmap
+                .get(
+                    (n,),
+                    name,
+                    candle_nn::Init::Const(0.0),
+                    DType::F32,
+                    &Device::Cpu,
+                )
+                .unwrap();
+            Adam::new(&varmap, AdamConfig::default()).unwrap()
+        };
+        make("x", 4).save(&path).unwrap();
+        match make("x", 5).load(&path, 3) {
+            Err(NetsError::CheckpointMismatch { mismatched, .. }) => {
+                assert_eq!(mismatched.len(), 2, "{mismatched:?}")
+            }
+            other => panic!("expected a shape mismatch, got {other:?}"),
+        }
+        match make("y", 4).load(&path, 3) {
+            Err(NetsError::CheckpointMismatch {
+                missing,
+                unexpected,
+                ..
+            }) => {
+                assert_eq!(missing, ["m.y", "v.y"]);
+                assert_eq!(unexpected, ["m.x", "v.x"]);
+            }
+            other => panic!("expected missing moments, got {other:?}"),
+        }
     }
 }
