@@ -1,0 +1,203 @@
+//! The sizes of α and the options of a fit.
+
+use npr_nets::layers::NormKind;
+use npr_nets::{AdamConfig, NetsConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::{RefineError, Result};
+
+/// The sizes of the refinement network α ([`crate::Refiner`]).
+///
+/// The paper says only "a shallow transformer". Chosen here: tokens of `3 + D` channels (a
+/// keypoint and its feature) embedded to `width = D`, `depth = 2` full self-attention blocks with
+/// 4 heads and an MLP of `2 · width`, LayerNorm; see [`RefinerConfig::for_nets`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RefinerConfig {
+    /// Feature width `D` of the latents it refines (the networks' `latent_dim`).
+    pub latent_dim: usize,
+    /// Channels of the tokens inside α.
+    pub width: usize,
+    /// Self-attention blocks.
+    pub depth: usize,
+    /// Attention heads; must divide `width`.
+    pub heads: usize,
+    /// Hidden width of each block's MLP.
+    pub mlp_hidden: usize,
+    /// Normalization after each residual.
+    pub norm: NormKind,
+}
+
+impl RefinerConfig {
+    /// The default α for latents of `nets`: width `D`, 2 blocks, 4 heads (fewer when 4 does
+    /// not divide `D`), MLP `2D`, LayerNorm.
+    pub fn for_nets(nets: &NetsConfig) -> Self {
+        let d = nets.extractor.latent_dim;
+        let heads = [4, 2, 1]
+            .into_iter()
+            .find(|h| d.is_multiple_of(*h))
+            .unwrap_or(1);
+        Self {
+            latent_dim: d,
+            width: d,
+            depth: 2,
+            heads,
+            mlp_hidden: 2 * d,
+            norm: NormKind::Layer,
+        }
+    }
+
+    /// Checks the sizes, naming the first one out of range.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("refiner.latent_dim", self.latent_dim),
+            ("refiner.width", self.width),
+            ("refiner.depth", self.depth),
+            ("refiner.heads", self.heads),
+            ("refiner.mlp_hidden", self.mlp_hidden),
+        ];
+        for (field, value) in positive {
+            if value == 0 {
+                return Err(RefineError::option(field, "must be at least 1"));
+            }
+        }
+        if !self.width.is_multiple_of(self.heads) {
+            return Err(RefineError::option(
+                "refiner.heads",
+                format!(
+                    "{} heads do not divide width {}; choose a divisor",
+                    self.heads, self.width
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The weights of the three terms of Eq. 6 (Appendix A.1: 1, 1 and 5e-2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LossWeights {
+    /// λ_lap, of the Laplacian term.
+    pub lap: f64,
+    /// λ_edge, of the edge-length term.
+    pub edge: f64,
+    /// λ_reg, of the latent regularizer.
+    pub reg: f64,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        Self {
+            lap: 1.0,
+            edge: 1.0,
+            reg: 5e-2,
+        }
+    }
+}
+
+impl LossWeights {
+    /// Checks that every weight is finite and not negative.
+    pub fn validate(&self) -> Result<()> {
+        for (field, w) in [
+            ("loss.lap", self.lap),
+            ("loss.edge", self.edge),
+            ("loss.reg", self.reg),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(RefineError::option(
+                    field,
+                    format!("{w}: a loss weight must be finite and ≥ 0"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Everything that changes the result of a fit (resuming requires the same values).
+///
+/// The paper gives none of steps, learning rate or batch; [`FitOptions::for_nets`] chooses
+/// 200 steps of Adam at a constant 1e-3 (the paper's learning rate for its other networks) on
+/// 2 latents per step (no weight decay, β = 0.9, 0.999).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitOptions {
+    /// The sizes of α.
+    pub refiner: RefinerConfig,
+    /// The loss weights.
+    pub loss: LossWeights,
+    /// Optimizer steps.
+    pub steps: u64,
+    /// Latents per step (drawn without replacement; all of them when there are fewer).
+    pub batch: usize,
+    /// Learning rate (constant).
+    pub lr: f64,
+    /// Adam's β and ε.
+    pub adam: AdamConfig,
+    /// Seed of α's initialization (which only the zero last layer does not use) and of the
+    /// latents drawn at each step.
+    pub seed: u64,
+}
+
+impl FitOptions {
+    /// The default fit for latents of `nets`.
+    pub fn for_nets(nets: &NetsConfig) -> Self {
+        Self {
+            refiner: RefinerConfig::for_nets(nets),
+            loss: LossWeights::default(),
+            steps: 200,
+            batch: 2,
+            lr: 1e-3,
+            adam: AdamConfig::default(),
+            seed: 0,
+        }
+    }
+
+    /// Checks every option, naming the first one out of range.
+    pub fn validate(&self) -> Result<()> {
+        self.refiner.validate()?;
+        self.loss.validate()?;
+        if self.batch == 0 {
+            return Err(RefineError::option("batch", "must be at least 1"));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(RefineError::option(
+                "lr",
+                format!("{}: use a positive learning rate such as 1e-3", self.lr),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_are_named() {
+        for nets in [NetsConfig::default(), NetsConfig::small()] {
+            let options = FitOptions::for_nets(&nets);
+            options.validate().unwrap();
+            assert_eq!(options.refiner.latent_dim, nets.extractor.latent_dim);
+        }
+        let mut c = RefinerConfig::for_nets(&NetsConfig::small());
+        c.heads = 3;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("refiner.heads") && err.contains("3 heads"),
+            "{err}"
+        );
+        let mut o = FitOptions::for_nets(&NetsConfig::small());
+        o.loss.reg = -1.0;
+        assert!(o.validate().unwrap_err().to_string().contains("loss.reg"));
+        o.loss.reg = 0.0;
+        o.lr = 0.0;
+        assert!(o.validate().unwrap_err().to_string().contains("lr"));
+    }
+
+    #[test]
+    fn round_trips_through_json() {
+        let o = FitOptions::for_nets(&NetsConfig::small());
+        let text = serde_json::to_string(&o).unwrap();
+        assert_eq!(serde_json::from_str::<FitOptions>(&text).unwrap(), o);
+    }
+}

@@ -1,0 +1,441 @@
+//! Fitting α on one target (Sec. 3.4): Adam on α's parameters only, g and h frozen.
+
+use std::path::{Path, PathBuf};
+
+use candle_core::Tensor;
+use npr_nets::{Adam, PoseLatent, PoseNets, recover_dir, write_dir_atomically};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::{
+    FitOptions, FrozenNets, LossTerms, RefineError, RefineLoss, RefineTarget, Refinement, Result,
+};
+
+/// Format tag of a fit checkpoint's state file.
+pub const FIT_STATE_FORMAT: &str = "npr-refine-fit/1";
+
+const WEIGHTS_FILE: &str = "refiner.safetensors";
+const ADAM_FILE: &str = "adam.safetensors";
+const STATE_FILE: &str = "state.json";
+
+/// Where and how often a fit checkpoints (none of it changes the result).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Checkpoints {
+    /// The checkpoint folder, replaced atomically at every checkpoint: α's weights and
+    /// configuration, Adam's moments and `state.json` (step, options, fingerprints of the
+    /// target and the latents, the loss log so far).
+    pub dir: PathBuf,
+    /// Checkpoint every this many steps (and after the last); 0: only after the last.
+    pub every: u64,
+    /// Ignore an existing checkpoint and start from the seeded initialization.
+    pub fresh: bool,
+}
+
+/// The losses of one step (the batch mean of each term, in the f32 they were computed in).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitLogLine {
+    /// Steps done after this one (1-based).
+    pub step: u64,
+    /// The batch means.
+    pub terms: LossTerms<f32>,
+}
+
+/// What the progress callback of [`fit`] is told after every step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FitProgress {
+    /// Steps done.
+    pub step: u64,
+    /// Steps configured.
+    pub steps: u64,
+    /// This step's losses.
+    pub terms: LossTerms<f32>,
+}
+
+/// The result of a fit.
+#[derive(Clone, Debug)]
+pub struct Fitted {
+    /// α, recording the target it was fitted on.
+    pub refinement: Refinement,
+    /// One line per step, from step 1 (a resumed fit's log includes the steps before it).
+    pub log: Vec<FitLogLine>,
+    /// The step the fit started from (0, or the checkpoint's step).
+    pub resumed_from: u64,
+}
+
+/// The state file of a checkpoint.
+#[derive(Serialize, Deserialize)]
+struct State {
+    format: String,
+    step: u64,
+    options: FitOptions,
+    target: String,
+    latents: String,
+    /// The log as the bits of `[lap, edge, reg, total]` per step, from step 1 (JSON numbers do
+    /// not read back bit for bit with serde_json's default parser).
+    log: Vec<[u32; 4]>,
+}
+
+/// A fit in progress: α, its optimizer, the frozen networks, the latents and the loss.
+///
+/// Step `s` refines the latents drawn by [`Fitter::batch`]`(s)`, decodes each on the target with
+/// the frozen h (`V = h(α(Z), M̄^T)`, Eq. 5), and takes one Adam step on the batch mean of
+/// [`RefineLoss`] (Eq. 6). Batches depend only on the seed and the step, and the checkpoint holds
+/// α, Adam's moments and the log, so a fit resumed from a checkpoint ends with the same α, bit
+/// for bit, as an uninterrupted one.
+pub struct Fitter {
+    nets: FrozenNets,
+    latents: Vec<PoseLatent>,
+    target: RefineTarget,
+    loss: RefineLoss,
+    options: FitOptions,
+    refinement: Refinement,
+    adam: Adam,
+    step: u64,
+    resumed_from: u64,
+    log: Vec<FitLogLine>,
+    checkpoints: Option<Checkpoints>,
+    latents_fingerprint: String,
+}
+
+impl std::fmt::Debug for Fitter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fitter")
+            .field("target", &self.target.name())
+            .field("latents", &self.latents.len())
+            .field("options", &self.options)
+            .field("step", &self.step)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Fitter {
+    /// Prepares a fit of α on `target` from the `latents` of the source's poses (extracted by
+    /// `nets`' g, typically the training poses); `nets` are frozen (their parameters are never
+    /// written). With `checkpoints` and an existing checkpoint there (unless `fresh`), resumes
+    /// from it, failing with [`RefineError::ResumeMismatch`] when it was written with other
+    /// options, another target or other latents.
+    pub fn new(
+        nets: &PoseNets,
+        latents: &[PoseLatent],
+        target: &RefineTarget,
+        options: FitOptions,
+        checkpoints: Option<Checkpoints>,
+    ) -> Result<Self> {
+        options.validate()?;
+        if latents.is_empty() {
+            return Err(RefineError::NoLatents);
+        }
+        let d = nets.config().extractor.latent_dim;
+        if options.refiner.latent_dim != d {
+            return Err(RefineError::option(
+                "refiner.latent_dim",
+                format!(
+                    "{} but the networks' latents have {d} channels; use RefinerConfig::for_nets",
+                    options.refiner.latent_dim
+                ),
+            ));
+        }
+        let latents = latents
+            .iter()
+            .enumerate()
+            .map(|(index, l)| {
+                let got = l.features().dims().get(1).copied().unwrap_or(0);
+                if got != d {
+                    return Err(RefineError::LatentWidth {
+                        index,
+                        expected: d,
+                        got,
+                    });
+                }
+                // Cut from the graph that made them: the inputs of α are data.
+                Ok(PoseLatent::new(
+                    l.keypoints().detach(),
+                    l.features().detach(),
+                    l.global().detach(),
+                    d,
+                )?)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let frozen = FrozenNets::new(nets)?;
+        let device = latents[0].keypoints().device().clone();
+        let loss = RefineLoss::new(target.mesh(), options.loss, &device)?;
+        let latents_fingerprint = latents_fingerprint(&latents)?;
+        let mut refinement = Refinement::new(options.refiner, options.seed, &device)?;
+        let mut adam = Adam::new(refinement.varmap(), options.adam)?;
+        let mut fitter_state = None;
+        if let Some(c) = checkpoints.as_ref().filter(|c| !c.fresh) {
+            recover_dir(&c.dir)?;
+            let state_path = c.dir.join(STATE_FILE);
+            if state_path.is_file() {
+                let state: State = read_json(&state_path)?;
+                check_resume(
+                    &state_path,
+                    &state,
+                    &options,
+                    target.fingerprint(),
+                    &latents_fingerprint,
+                )?;
+                refinement = Refinement::load(&c.dir.join(WEIGHTS_FILE), &device)?;
+                adam = Adam::new(refinement.varmap(), options.adam)?;
+                adam.load(&c.dir.join(ADAM_FILE), state.step)?;
+                fitter_state = Some(state);
+            }
+        }
+        let (step, log) = fitter_state.map_or((0, Vec::new()), |s| (s.step, log_from_bits(&s.log)));
+        Ok(Self {
+            nets: frozen,
+            latents,
+            target: target.clone(),
+            loss,
+            options,
+            refinement,
+            adam,
+            step,
+            resumed_from: step,
+            log,
+            checkpoints,
+            latents_fingerprint,
+        })
+    }
+
+    /// Steps done.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// The options.
+    pub fn options(&self) -> &FitOptions {
+        &self.options
+    }
+
+    /// α as it is now.
+    pub fn refinement(&self) -> &Refinement {
+        &self.refinement
+    }
+
+    /// g and h, frozen.
+    pub fn nets(&self) -> &FrozenNets {
+        &self.nets
+    }
+
+    /// The loss.
+    pub fn loss(&self) -> &RefineLoss {
+        &self.loss
+    }
+
+    /// The loss log so far.
+    pub fn log(&self) -> &[FitLogLine] {
+        &self.log
+    }
+
+    /// The latents of step `step` (0-based): `min(batch, N)` distinct indices drawn from a
+    /// ChaCha8 stream of the seed keyed by the step.
+    pub fn batch(&self, step: u64) -> Vec<usize> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.options.seed);
+        rng.set_stream(step);
+        let n = self.latents.len();
+        rand::seq::index::sample(&mut rng, n, self.options.batch.min(n)).into_vec()
+    }
+
+    /// The batch mean of every loss term over the latents `indices`, as tensors with their
+    /// graph (α's parameters are the only variables in it).
+    pub fn loss_terms(&self, indices: &[usize]) -> Result<LossTerms<Tensor>> {
+        let mut sum: Option<LossTerms<Tensor>> = None;
+        for &i in indices {
+            let original = &self.latents[i];
+            let refined = self
+                .refinement
+                .refiner()
+                .refine(original, self.nets.extractor())?;
+            let v = self.nets.decode(&refined, &self.target)?;
+            let t = self.loss.terms(&v, original, &refined)?;
+            sum = Some(match sum {
+                None => t,
+                Some(s) => LossTerms {
+                    lap: (s.lap + t.lap)?,
+                    edge: (s.edge + t.edge)?,
+                    reg: (s.reg + t.reg)?,
+                    total: (s.total + t.total)?,
+                },
+            });
+        }
+        let s = sum.ok_or(RefineError::NoLatents)?;
+        let n = indices.len() as f64;
+        Ok(LossTerms {
+            lap: (s.lap / n)?,
+            edge: (s.edge / n)?,
+            reg: (s.reg / n)?,
+            total: (s.total / n)?,
+        })
+    }
+
+    /// One optimizer step; returns its losses (before the update).
+    pub fn train_step(&mut self) -> Result<LossTerms<f32>> {
+        let terms = self.loss_terms(&self.batch(self.step))?;
+        let values = terms.values()?;
+        if !values.total.is_finite() {
+            return Err(RefineError::Diverged {
+                step: self.step,
+                loss: values.total as f64,
+                lr: self.options.lr,
+            });
+        }
+        self.adam.step(&terms.total.backward()?, self.options.lr)?;
+        self.step += 1;
+        self.log.push(FitLogLine {
+            step: self.step,
+            terms: values,
+        });
+        Ok(values)
+    }
+
+    /// Fits up to step `until` (at most the configured steps), checkpointing on the way and
+    /// calling `progress` after every step. Stopping earlier (or being killed) leaves the
+    /// checkpoint to resume from.
+    pub fn run_until(&mut self, until: u64, mut progress: impl FnMut(&FitProgress)) -> Result<()> {
+        let until = until.min(self.options.steps);
+        while self.step < until {
+            let terms = self.train_step()?;
+            progress(&FitProgress {
+                step: self.step,
+                steps: self.options.steps,
+                terms,
+            });
+            let every = self.checkpoints.as_ref().map_or(0, |c| c.every);
+            if self.step == self.options.steps || (every > 0 && self.step.is_multiple_of(every)) {
+                self.checkpoint()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The fitted α (recording the target) and the log.
+    pub fn finish(self) -> Fitted {
+        let mut refinement = self.refinement;
+        refinement.set_fitted_on(&self.target);
+        Fitted {
+            refinement,
+            log: self.log,
+            resumed_from: self.resumed_from,
+        }
+    }
+
+    /// Replaces the checkpoint folder (when checkpointing).
+    fn checkpoint(&self) -> Result<()> {
+        let Some(c) = &self.checkpoints else {
+            return Ok(());
+        };
+        write_dir_atomically(&c.dir, |tmp| -> Result<()> {
+            self.refinement.save(&tmp.join(WEIGHTS_FILE))?;
+            self.adam.save(&tmp.join(ADAM_FILE))?;
+            let state = State {
+                format: FIT_STATE_FORMAT.into(),
+                step: self.step,
+                options: self.options,
+                target: self.target.fingerprint().into(),
+                latents: self.latents_fingerprint.clone(),
+                log: self.log.iter().map(log_bits).collect(),
+            };
+            let path = tmp.join(STATE_FILE);
+            let text = serde_json::to_string(&state).map_err(RefineError::json(&path))?;
+            std::fs::write(&path, text).map_err(RefineError::io(&path))
+        })
+    }
+}
+
+/// Fits α on `target` from `latents` with `nets` frozen ([`Fitter`]), all configured steps,
+/// calling `progress` after every step.
+pub fn fit(
+    nets: &PoseNets,
+    latents: &[PoseLatent],
+    target: &RefineTarget,
+    options: FitOptions,
+    checkpoints: Option<Checkpoints>,
+    progress: impl FnMut(&FitProgress),
+) -> Result<Fitted> {
+    let mut fitter = Fitter::new(nets, latents, target, options, checkpoints)?;
+    fitter.run_until(options.steps, progress)?;
+    Ok(fitter.finish())
+}
+
+fn log_bits(line: &FitLogLine) -> [u32; 4] {
+    let t = line.terms;
+    [t.lap, t.edge, t.reg, t.total].map(f32::to_bits)
+}
+
+fn log_from_bits(bits: &[[u32; 4]]) -> Vec<FitLogLine> {
+    bits.iter()
+        .zip(1..)
+        .map(|(b, step)| {
+            let [lap, edge, reg, total] = b.map(f32::from_bits);
+            FitLogLine {
+                step,
+                terms: LossTerms {
+                    lap,
+                    edge,
+                    reg,
+                    total,
+                },
+            }
+        })
+        .collect()
+}
+
+/// SHA-256 of the latents' keypoints and features (f32 little-endian).
+fn latents_fingerprint(latents: &[PoseLatent]) -> Result<String> {
+    let mut h = Sha256::new();
+    for l in latents {
+        for t in [l.keypoints(), l.features()] {
+            h.update((t.elem_count() as u64).to_le_bytes());
+            for x in t.flatten_all()?.to_vec1::<f32>()? {
+                h.update(x.to_le_bytes());
+            }
+        }
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(RefineError::io(path))?;
+    serde_json::from_str(&text).map_err(RefineError::json(path))
+}
+
+fn check_resume(
+    path: &Path,
+    state: &State,
+    options: &FitOptions,
+    target: &str,
+    latents: &str,
+) -> Result<()> {
+    if state.format != FIT_STATE_FORMAT {
+        return Err(RefineError::BadCheckpoint {
+            path: path.to_path_buf(),
+            message: format!(
+                "state format {:?}, this version reads {FIT_STATE_FORMAT:?}; start fresh",
+                state.format
+            ),
+        });
+    }
+    let mismatch = |field, stored: String, requested: String| RefineError::ResumeMismatch {
+        path: path.to_path_buf(),
+        field,
+        stored,
+        requested,
+    };
+    if state.options != *options {
+        return Err(mismatch(
+            "options",
+            format!("{:?}", state.options),
+            format!("{options:?}"),
+        ));
+    }
+    if state.target != target {
+        return Err(mismatch("target", state.target.clone(), target.into()));
+    }
+    if state.latents != latents {
+        return Err(mismatch("latents", state.latents.clone(), latents.into()));
+    }
+    Ok(())
+}

@@ -1,0 +1,44 @@
+//! # npr-refine
+//!
+//! The per-identity refinement of Sec. 3.4: a shallow network α between the pose extractor g
+//! and the pose applier h, `V_i^T = h(α(Z_i^S), M̄^T)` (Eq. 5), fitted per target template with
+//! geometric losses only (Eq. 6, Appendix A.1) while g and h stay frozen.
+//!
+//! - [`Refiner`] (α): a permutation-equivariant transformer over the K latent tokens
+//!   `[z_k, h_k]` (keypoint and feature), residual through a zero-initialized last layer, so it
+//!   is exactly the identity before fitting; [`Refiner::refine`] recomputes the global code from
+//!   the refined features with the frozen g. [`Refinement`] holds it with its own parameter map
+//!   and stores it (safetensors + JSON naming the target it was fitted on).
+//! - [`RefineTarget`]: the target template with h's queries and, for Jacobians, the
+//!   prefactorized Poisson solver; [`FrozenNets`]: g and h with their parameters as plain
+//!   tensors, decoding latents on a target.
+//! - [`RefineLoss`]: `λ_lap L_lap + λ_edge L_edge + λ_reg Σ_k (‖z_k − z′_k‖² + ‖h_k − h′_k‖²)`
+//!   with the cotangent Laplacian of the template as a differentiable sparse operation
+//!   ([`LaplacianOp`]).
+//! - [`fit`] / [`Fitter`]: Adam on α's parameters only, seeded batches, checkpoints written
+//!   atomically from which a killed fit resumes to the same α bit for bit.
+//!
+//! Choices the paper leaves open (see each item): α has 2 blocks of width D with 4 heads
+//! ([`RefinerConfig::for_nets`]); the Laplacian term is the mean Euclidean norm per vertex and the
+//! edge term the mean over edges ([`RefineLoss`]); 200 steps of Adam at 1e-3, 2 latents a step
+//! ([`FitOptions::for_nets`]); h redoes its keypoint nearest-neighbour query on the refined
+//! keypoints ([`FrozenNets::decode`]).
+//!
+//! Geometry (the operator, the template) is assembled in f64, the networks and the loss run in
+//! f32.
+
+mod config;
+mod error;
+mod fit;
+mod laplacian;
+mod loss;
+mod refiner;
+mod target;
+
+pub use config::{FitOptions, LossWeights, RefinerConfig};
+pub use error::{RefineError, Result};
+pub use fit::{Checkpoints, FIT_STATE_FORMAT, FitLogLine, FitProgress, Fitted, Fitter, fit};
+pub use laplacian::LaplacianOp;
+pub use loss::{LossTerms, RefineLoss};
+pub use refiner::{FittedOn, REFINEMENT_FORMAT, Refinement, Refiner};
+pub use target::{FrozenNets, RefineTarget, fingerprint};
