@@ -4,8 +4,9 @@
 //! meshes (loading, validation, cleaning, normalization, the differential operators with a
 //! consistency check between them, face Jacobians of animated frames, farthest-point keypoints;
 //! with no mesh given it runs on the characters bundled in `assets/`), `render`, PNG images
-//! of meshes and animation clips from several views, and `transfer`, poses and motion
-//! sequences of a trained model's source identity moved onto new target templates.
+//! of meshes and animation clips from several views, `transfer`, poses and motion
+//! sequences of a trained model's source identity moved onto new target templates, and
+//! `refine`, the per-identity refinement α of a model fitted for target templates.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -13,6 +14,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+mod refine;
 mod render;
 mod report;
 mod transfer;
@@ -38,6 +40,10 @@ enum Command {
     /// templates: OBJ files in the target's own frame, animated glTF (morph targets) for
     /// sequences, optional PNG previews.
     Transfer(transfer::TransferArgs),
+    /// Fit the per-identity refinement α (paper Sec. 3.4) of a model for target templates, with
+    /// g and h frozen, from the source's training poses; stored in the model folder's
+    /// `refined/<target>/` and used by `npr transfer --refine`.
+    Refine(refine::RefineArgs),
 }
 
 /// mimalloc reuses the buffers candle allocates for every op's output instead of mapping fresh
@@ -51,6 +57,7 @@ fn main() -> Result<()> {
         Command::Report(args) => report::run(&args),
         Command::Render(args) => render::run(&args),
         Command::Transfer(args) => transfer::run(&args),
+        Command::Refine(args) => refine::run(&args),
     }
 }
 

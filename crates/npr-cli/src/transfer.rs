@@ -10,6 +10,7 @@ use npr_geom::TriMesh;
 use npr_geom::io::gltf::{GltfAsset, MorphExportOptions, write_morph_animation};
 use npr_geom::io::obj::{read_obj, write_obj};
 use npr_pipeline::{PoseModel, PoseSetSource, TargetTemplate, input_stem, open_template};
+use npr_refine::Refinement;
 use npr_render::{Framing, GridOptions, Orientation, Panel, View, render_grid, write_png};
 
 use crate::ensure_dir;
@@ -48,6 +49,10 @@ pub struct TransferArgs {
     /// The meshes' up axis for --render: y (glTF's convention) or z.
     #[arg(long, default_value = "y")]
     up: String,
+    /// Decode through the per-identity refinement α stored in the model folder for each target
+    /// (fit it first with `npr refine`); an α fitted on another mesh is refused.
+    #[arg(long)]
+    refine: bool,
 }
 
 /// Poses to transfer together.
@@ -106,11 +111,28 @@ pub fn run(args: &TransferArgs) -> Result<()> {
             target.prepared().mesh().face_count(),
             t.elapsed().as_secs_f64()
         );
+        let refinement = if args.refine {
+            let r = PoseModel::load_refinement(&model_dir, &target, &Device::Cpu)
+                .with_context(|| format!("loading the refinement of {}", path.display()))?;
+            Some(r.with_context(|| {
+                format!(
+                    "no refinement stored for {} in {}; fit one with `npr refine --model {} \
+                     --target {} --poses <training poses>`",
+                    path.display(),
+                    PoseModel::refined_dir(&model_dir, target.name()).display(),
+                    args.model.display(),
+                    path.display()
+                )
+            })?)
+        } else {
+            None
+        };
         let stem = unique_stem(path, &mut used);
         for seq in &sequences {
             transfer_sequence(
                 &model,
                 &target,
+                refinement.as_ref(),
                 seq,
                 &args.out.join(&stem),
                 args,
@@ -125,6 +147,7 @@ pub fn run(args: &TransferArgs) -> Result<()> {
 fn transfer_sequence(
     model: &PoseModel,
     target: &TargetTemplate,
+    refinement: Option<&Refinement>,
     seq: &Sequence,
     dir: &Path,
     args: &TransferArgs,
@@ -135,7 +158,10 @@ fn transfer_sequence(
         .frames
         .iter()
         .map(|pose| {
-            let mut m = model.transfer(pose, target)?;
+            let mut m = match refinement {
+                Some(r) => model.transfer_refined(pose, target, r)?,
+                None => model.transfer(pose, target)?,
+            };
             m.set_name(pose.name());
             Ok(m)
         })
@@ -214,7 +240,7 @@ fn panel_row<'a>(meshes: &'a [TriMesh], step: usize, color: [u8; 3], what: &str)
 }
 
 /// `dir/model` when `dir` is a training output folder, else `dir`.
-fn model_folder(dir: &Path) -> Result<PathBuf> {
+pub(crate) fn model_folder(dir: &Path) -> Result<PathBuf> {
     if dir.join("model.json").is_file() {
         return Ok(dir.to_path_buf());
     }
@@ -328,13 +354,5 @@ fn pose_file_stem(name: &str, index: usize) -> String {
 }
 
 fn sanitize(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
+    npr_pipeline::safe_file_name(s)
 }

@@ -24,6 +24,9 @@ pub enum PipelineError {
     /// A Poisson-solve problem (a template whose Laplacian cannot be factorized, bad Jacobians).
     #[error(transparent)]
     Poisson(#[from] npr_poisson::PoissonError),
+    /// A refinement problem (options, a stored α fitted on another target, its checkpoint).
+    #[error(transparent)]
+    Refine(#[from] npr_refine::RefineError),
     /// Two meshes could not be compared.
     #[error(transparent)]
     Eval(#[from] npr_eval::EvalError),

@@ -12,12 +12,17 @@
 //!   which a killed run resumes with exactly the result of an uninterrupted one.
 //! - [`EvalSet`]: PMD of reconstructions and transfers against references, next to the
 //!   no-transfer floor.
+//! - Refinement (npr-refine, Sec. 3.4): [`PoseModel::fit_refinement`] fits α for one target and
+//!   stores it in the model folder under [`REFINED_DIR`]`/<target>/`;
+//!   [`PoseModel::load_refinement`] and [`PoseModel::transfer_refined`] use it, refusing an α
+//!   fitted on another mesh.
 
 mod error;
 mod eval;
 mod inputs;
 mod model;
 mod prepared;
+mod refined;
 mod target;
 mod train;
 mod variant;
@@ -28,6 +33,7 @@ pub use inputs::{PoseSetSource, input_stem, open_template};
 pub use model::{MODEL_FORMAT, PoseModel, measured_config};
 pub use npr_nets::{Adam, AdamConfig, recover_dir, write_dir_atomically};
 pub use prepared::PreparedMesh;
+pub use refined::{REFINED_DIR, safe_file_name};
 pub use target::TargetTemplate;
 pub use train::{
     EvalPoses, LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainSummary, Trainer,

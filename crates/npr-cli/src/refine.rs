@@ -1,0 +1,131 @@
+//! `npr refine`: fits the per-identity refinement α of a model for target templates.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use candle_core::Device;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use npr_pipeline::{PoseModel, PoseSetSource, TargetTemplate, open_template};
+use npr_refine::FitOptions;
+
+use crate::transfer::model_folder;
+
+/// Options of `npr refine`.
+#[derive(Args, Debug)]
+pub struct RefineArgs {
+    /// A model folder written by `cargo xtask train-identity` (its `model/` subfolder, or the
+    /// training output folder that contains it). α is stored in its `refined/<target>/`.
+    #[arg(long, short)]
+    model: PathBuf,
+    /// Target templates (OBJ, glTF/GLB in their rest pose, or a .poseset(.gz)'s template).
+    /// Repeatable.
+    #[arg(long, short, required = true)]
+    target: Vec<PathBuf>,
+    /// The source identity's training poses, whose latents α is fitted on: a .poseset(.gz)
+    /// cache, a folder of OBJ files (with `template.obj`) or a glTF/GLB with animation clips.
+    #[arg(long, short)]
+    poses: PathBuf,
+    /// Optimizer steps (default: 200).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Adam's learning rate (default: 1e-3).
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Latents per step (default: 2).
+    #[arg(long)]
+    batch: Option<usize>,
+    /// λ_reg, the weight of the latent regularizer (default: the paper's 5e-2).
+    #[arg(long)]
+    reg: Option<f64>,
+    /// Seed of α's initialization and of the batches.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Start over instead of resuming an interrupted fit.
+    #[arg(long)]
+    fresh: bool,
+}
+
+/// Fits and stores α for every target.
+pub fn run(args: &RefineArgs) -> Result<()> {
+    let model_dir = model_folder(&args.model)?;
+    let model = PoseModel::load(&model_dir, &Device::Cpu)
+        .with_context(|| format!("loading the model in {}", model_dir.display()))?;
+    let poses = PoseSetSource::default()
+        .open(&args.poses)
+        .with_context(|| format!("reading the training poses {}", args.poses.display()))?;
+    let defaults = FitOptions::for_nets(model.nets().config());
+    let mut options = FitOptions {
+        steps: args.steps.unwrap_or(defaults.steps),
+        lr: args.lr.unwrap_or(defaults.lr),
+        batch: args.batch.unwrap_or(defaults.batch),
+        seed: args.seed,
+        ..defaults
+    };
+    if let Some(reg) = args.reg {
+        options.loss.reg = reg;
+    }
+    println!(
+        "model {} ({} variant), {} training poses, {} steps of batch {} at lr {:e}",
+        model_dir.display(),
+        model.variant(),
+        poses.len(),
+        options.steps,
+        options.batch,
+        options.lr
+    );
+    for path in &args.target {
+        let template = open_template(path)
+            .with_context(|| format!("reading target template {}", path.display()))?;
+        let target = TargetTemplate::new(&template, model.variant())
+            .with_context(|| format!("preparing target {}", path.display()))?;
+        let bar = ProgressBar::new(options.steps);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({per_sec}, eta {eta}) {msg}",
+            )
+            .expect("valid template"),
+        );
+        let t = Instant::now();
+        let fitted = model
+            .fit_refinement(
+                &model_dir,
+                poses.poses(),
+                &target,
+                options,
+                args.fresh,
+                |p| {
+                    bar.set_position(p.step);
+                    bar.set_message(format!(
+                        "lap {:.3e} edge {:.3e} reg {:.3e}",
+                        p.terms.lap, p.terms.edge, p.terms.reg
+                    ));
+                },
+            )
+            .with_context(|| format!("refining for {}", path.display()))?;
+        bar.finish_and_clear();
+        let (first, last) = (fitted.log.first(), fitted.log.last());
+        if let (Some(first), Some(last)) = (first, last) {
+            println!(
+                "target {}: {} vertices, loss {:.4e} -> {:.4e} (lap {:.3e} -> {:.3e}, edge {:.3e} -> {:.3e}) in {:.1} s{} -> {}",
+                path.display(),
+                target.prepared().mesh().vertex_count(),
+                first.terms.total,
+                last.terms.total,
+                first.terms.lap,
+                last.terms.lap,
+                first.terms.edge,
+                last.terms.edge,
+                t.elapsed().as_secs_f64(),
+                if fitted.resumed_from > 0 {
+                    format!(" (resumed at step {})", fitted.resumed_from)
+                } else {
+                    String::new()
+                },
+                PoseModel::refined_dir(&model_dir, target.name()).display()
+            );
+        }
+    }
+    Ok(())
+}
