@@ -30,7 +30,7 @@ pub struct RefineArgs {
     /// Optimizer steps (default: 200).
     #[arg(long)]
     steps: Option<u64>,
-    /// Adam's learning rate (default: 1e-3).
+    /// Adam's learning rate (default: 1e-4).
     #[arg(long)]
     lr: Option<f64>,
     /// Latents per step (default: 2).

@@ -116,8 +116,16 @@ impl LossWeights {
 /// Everything that changes the result of a fit (resuming requires the same values).
 ///
 /// The paper gives none of steps, learning rate or batch; [`FitOptions::for_nets`] chooses
-/// 200 steps of Adam at a constant 1e-3 (the paper's learning rate for its other networks) on
-/// 2 latents per step (no weight decay, β = 0.9, 0.999).
+/// 200 steps of Adam at a constant 1e-4 on 2 latents per step (no weight decay, β = 0.9,
+/// 0.999). Measured with `npr refine` on a trained small body model (an experiment sampling g at
+/// rest; 64 training poses, target body identity 10 of the embedded benchmark, 1229 vertices,
+/// batch 4, 40 steps): at 1e-3 with
+/// the paper's weights the first steps overshoot (regularizer 1.4 after 4 steps, the total 13×
+/// its start) before Adam pulls α back; at 1e-4 the regularizer stays near 1e-3. Without the
+/// regularizer the geometric terms fall 5× in 40 steps at 1e-3 (7.3e-3 → 1.4e-3) while the
+/// latents move by Σ_k ‖·‖² ≈ 1.9e3: Eq. 6's geometric terms are minimized by the unposed
+/// template, and λ_reg is what keeps the pose, so its value (and this sum's normalization) is
+/// the measurement that decides what α does; with λ_reg = 5e-2 α stays close to the identity.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitOptions {
     /// The sizes of α.
@@ -145,7 +153,7 @@ impl FitOptions {
             loss: LossWeights::default(),
             steps: 200,
             batch: 2,
-            lr: 1e-3,
+            lr: 1e-4,
             adam: AdamConfig::default(),
             seed: 0,
         }
@@ -161,7 +169,7 @@ impl FitOptions {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(RefineError::option(
                 "lr",
-                format!("{}: use a positive learning rate such as 1e-3", self.lr),
+                format!("{}: use a positive learning rate such as 1e-4", self.lr),
             ));
         }
         Ok(())

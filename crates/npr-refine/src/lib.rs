@@ -20,7 +20,7 @@
 //!
 //! Choices the paper leaves open (see each item): α has 2 blocks of width D with 4 heads
 //! ([`RefinerConfig::for_nets`]); the Laplacian term is the mean Euclidean norm per vertex and the
-//! edge term the mean over edges ([`RefineLoss`]); 200 steps of Adam at 1e-3, 2 latents a step
+//! edge term the mean over edges ([`RefineLoss`]); 200 steps of Adam at 1e-4, 2 latents a step
 //! ([`FitOptions::for_nets`]); h redoes its keypoint nearest-neighbour query on the refined
 //! keypoints ([`FrozenNets::decode`]).
 //!
