@@ -84,10 +84,13 @@ impl Refiner {
     }
 
     /// `α(Z)`: the refined keypoints and features, with the global code recomputed from the
-    /// refined features by the (frozen) `extractor` ([`PoseLatent::from_keypoints`]).
+    /// refined features by the (frozen) `extractor` ([`PoseLatent::from_keypoints`]). The
+    /// anchors stay the input's: they say where each keypoint sits on the source template at
+    /// rest, which refinement does not change.
     pub fn refine(&self, latent: &PoseLatent, extractor: &PoseExtractor) -> Result<PoseLatent> {
         let (keypoints, features) = self.forward(latent.keypoints(), latent.features())?;
-        Ok(PoseLatent::from_keypoints(keypoints, features, extractor)?)
+        Ok(PoseLatent::from_keypoints(keypoints, features, extractor)?
+            .with_anchors(latent.anchors().clone())?)
     }
 }
 
@@ -259,5 +262,92 @@ impl Refinement {
             vars[name].set(t)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use npr_nets::layers::NormKind;
+    use proptest::prelude::*;
+
+    const K: usize = 6;
+    const D: usize = 8;
+
+    /// α with a non-zero output layer (the zero one would make every test trivially pass).
+    fn moved_alpha() -> Refinement {
+        let config = RefinerConfig {
+            latent_dim: D,
+            width: 8,
+            depth: 2,
+            heads: 2,
+            mlp_hidden: 16,
+            norm: NormKind::Layer,
+        };
+        let r = Refinement::new(config, 5, &Device::Cpu).unwrap();
+        for (name, var) in r.varmap().data().lock().unwrap().iter() {
+            if name.starts_with("out.") {
+                let v: Vec<f32> = (0..var.elem_count())
+                    .map(|i| 0.1 * (0.9 * i as f32 + 0.2).cos())
+                    .collect();
+                var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
+                    .unwrap();
+            }
+        }
+        r
+    }
+
+    fn rows(t: &Tensor) -> Vec<Vec<f32>> {
+        t.to_vec2().unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(16))]
+
+        /// Permuting the K tokens permutes α's output the same way (no index encoding).
+        #[test]
+        fn alpha_is_permutation_equivariant(
+            values in prop::collection::vec(-1.0f32..1.0, K * (3 + D)),
+            perm in Just((0..K).collect::<Vec<usize>>()).prop_shuffle(),
+        ) {
+            let alpha = moved_alpha();
+            let dev = &Device::Cpu;
+            let (kp, ft): (Vec<&[f32]>, Vec<&[f32]>) =
+                values.chunks(3 + D).map(|r| r.split_at(3)).unzip();
+            let tensor = |rows: Vec<&[f32]>, w: usize| {
+                Tensor::from_vec(rows.concat(), (K, w), dev).unwrap()
+            };
+            fn permuted<'a>(rows: &[&'a [f32]], perm: &[usize]) -> Vec<&'a [f32]> {
+                perm.iter().map(|&i| rows[i]).collect()
+            }
+            let (z, h) = alpha
+                .refiner()
+                .forward(&tensor(kp.clone(), 3), &tensor(ft.clone(), D))
+                .unwrap();
+            let (zp, hp) = alpha
+                .refiner()
+                .forward(&tensor(permuted(&kp, &perm), 3), &tensor(permuted(&ft, &perm), D))
+                .unwrap();
+            prop_assert!(rows(&z) != kp.iter().map(|r| r.to_vec()).collect::<Vec<_>>());
+            let (z, h, zp, hp) = (rows(&z), rows(&h), rows(&zp), rows(&hp));
+            for (j, &i) in perm.iter().enumerate() {
+                for (a, b) in z[i].iter().chain(&h[i]).zip(zp[j].iter().chain(&hp[j])) {
+                    prop_assert!((a - b).abs() < 1e-5, "token {i}: {a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rejects_latents_of_another_width() {
+        let alpha = moved_alpha();
+        let z = Tensor::zeros((K, 3), candle_core::DType::F32, &Device::Cpu).unwrap();
+        let h = Tensor::zeros((K, D + 1), candle_core::DType::F32, &Device::Cpu).unwrap();
+        match alpha.refiner().forward(&z, &h) {
+            Err(RefineError::LatentWidth { expected, got, .. }) => {
+                assert_eq!((expected, got), (D, D + 1))
+            }
+            r => panic!("expected LatentWidth, got {r:?}"),
+        }
     }
 }
