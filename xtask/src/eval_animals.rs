@@ -10,9 +10,9 @@ use anyhow::{Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_data::{DataPaths, PoseSet, sumner};
-use npr_eval::{ErrorSummary, VertexErrors};
+use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
 use npr_geom::io::gltf::{MorphExportOptions, write_morph_animation};
-use npr_pipeline::{EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant};
+use npr_pipeline::{EvalSet, PoseModel, RunOptions, TrainData, Trainer, Variant};
 use npr_render::View;
 
 use crate::eval_body::EvalRunArgs;
@@ -25,6 +25,9 @@ pub struct EvalAnimalsArgs {
     /// Training steps per source animal (small configuration, Jacobian variant).
     #[arg(long, default_value_t = 400)]
     steps: u64,
+    /// Only these source animals (`cat-lion`, `horse-elephant`; repeatable; default: both).
+    #[arg(long = "pair")]
+    pairs: Vec<String>,
     #[command(flatten)]
     run: EvalRunArgs,
 }
@@ -92,29 +95,33 @@ fn pairs(paths: &DataPaths) -> Result<Vec<Pair>> {
     ])
 }
 
-/// Errors of the seen and the held-out poses, their no-transfer floors, and every transfer
-/// (normalized target frame).
+/// Errors of the seen and the held-out poses, their no-transfer floors, the transfers' flipped
+/// faces, and every transfer (normalized target frame).
 struct Outcome {
     seen: [ErrorSummary; 2],
     held_out: [ErrorSummary; 2],
+    flips: [FlipSummary; 2],
     transfers: Vec<npr_geom::TriMesh>,
 }
 
 fn transfer_all(model: &PoseModel, set: &EvalSet, seen: fn(usize) -> bool) -> Result<Outcome> {
     let t = &set.targets()[0];
+    let counter = FlipCounter::new(t.target().prepared().mesh());
     let mut out = Outcome {
         seen: Default::default(),
         held_out: Default::default(),
+        flips: Default::default(),
         transfers: Vec::new(),
     };
     for (i, pose) in set.source_poses().iter().enumerate() {
         let result = model.decode(&model.extract_prepared(pose)?, t.target())?;
         let reference = &t.references()[i];
-        let group = if seen(i) {
-            &mut out.seen
+        let (group, flips) = if seen(i) {
+            (&mut out.seen, &mut out.flips[0])
         } else {
-            &mut out.held_out
+            (&mut out.held_out, &mut out.flips[1])
         };
+        flips.push(&counter.report(&result)?);
         group[0].push(&VertexErrors::between(&result, reference)?);
         group[1].push(&VertexErrors::between(
             t.target().prepared().mesh(),
@@ -140,15 +147,22 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| workspace_root().join("target/eval-animals"));
     let mut report = String::from(
-        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² |\n| --- | --- | --- | --- | --- | --- |\n",
+        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces |\n| --- | --- | --- | --- | --- | --- | --- |\n",
     );
-    for pair in pairs(&paths)? {
+    let all = pairs(&paths)?;
+    if let Some(unknown) = args
+        .pairs
+        .iter()
+        .find(|name| !all.iter().any(|p| p.name == name.as_str()))
+    {
+        bail!("--pair {unknown}: expected one of cat-lion, horse-elephant");
+    }
+    for pair in all
+        .into_iter()
+        .filter(|p| args.pairs.is_empty() || args.pairs.iter().any(|n| n == p.name))
+    {
         let dir = out.join(pair.name);
-        let options = TrainOptions {
-            steps: args.steps,
-            seed: args.run.seed,
-            ..TrainOptions::small(Variant::Jacobian)
-        };
+        let options = args.run.train_options(Variant::Jacobian, args.steps);
         let data = pair.data()?;
         println!(
             "{}: training on {} poses ({} vertices, {} faces), {} steps",
@@ -160,7 +174,7 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
         );
         let mut trainer = Trainer::new(&data, options, &dir, args.run.fresh, &Device::Cpu)?;
         let summary = trainer.run(&RunOptions {
-            eval_every: 100,
+            eval_every: 50,
             checkpoint_every: 50,
             progress: !args.run.quiet,
             verbose: true,
@@ -174,16 +188,20 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             None,
         )?;
         let outcome = transfer_all(&model, &set, pair.seen)?;
-        for (what, [tr, floor]) in [("held-out", &outcome.held_out), ("training", &outcome.seen)] {
+        for (what, [tr, floor], flips) in [
+            ("held-out", &outcome.held_out, &outcome.flips[1]),
+            ("training", &outcome.seen, &outcome.flips[0]),
+        ] {
             let _ = writeln!(
                 report,
-                "| {} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} |",
+                "| {} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % |",
                 pair.name,
                 tr.count,
                 tr.pmd * 1e3,
                 floor.pmd * 1e3,
                 tr.mean_distance * 1e2,
-                tr.max_distance * 1e2
+                tr.max_distance * 1e2,
+                flips.total.inverted_fraction() * 100.0
             );
         }
         println!(

@@ -10,6 +10,7 @@ use candle_core::Device;
 use clap::Args;
 use npr_data::PoseSet;
 use npr_eval::ErrorSummary;
+use npr_nets::SamplingFrame;
 use npr_pipeline::{
     EvalReport, EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
 };
@@ -51,6 +52,25 @@ pub struct EvalRunArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Where g samples its keypoints and h looks them up (`posed` or `rest`; default: the
+    /// small configuration's).
+    #[arg(long, value_parser = crate::train::parse_sampling)]
+    pub sampling: Option<SamplingFrame>,
+}
+
+impl EvalRunArgs {
+    /// The small configuration of `variant` with `--sampling` applied.
+    pub fn train_options(&self, variant: Variant, steps: u64) -> TrainOptions {
+        let mut options = TrainOptions {
+            steps,
+            seed: self.seed,
+            ..TrainOptions::small(variant)
+        };
+        if let Some(sampling) = self.sampling {
+            options.config.extractor.sampling = sampling;
+        }
+        options
+    }
 }
 
 #[derive(Deserialize)]
@@ -155,11 +175,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     let (mut train_seconds, mut eval_seconds) = ([0.0; 2], [0.0; 2]);
     let mut reports: Vec<EvalReport> = Vec::new();
     for (k, variant) in Variant::ALL.into_iter().enumerate() {
-        let options = TrainOptions {
-            steps: args.steps,
-            seed: args.run.seed,
-            ..TrainOptions::small(variant)
-        };
+        let options = args.run.train_options(variant, args.steps);
         let dir = out.join(variant.name());
         println!(
             "training the {variant} variant, {} steps -> {}",

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
-use npr_nets::NetsConfig;
+use npr_nets::{NetsConfig, SamplingFrame};
 use npr_pipeline::{
     EvalPoses, PoseSetSource, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe,
 };
@@ -39,11 +39,18 @@ pub struct TrainArgs {
     /// `jacobian` (per-face Jacobians + Poisson solve, the main method) or `vertex`.
     #[arg(long, default_value = "jacobian")]
     pub variant: Variant,
-    /// Network sizes: `small` (trains on a laptop CPU in minutes), `paper` (the authors' sizes;
-    /// GPU-scale) or a JSON file holding an npr-nets NetsConfig.
+    /// Network sizes: `small` (the CPU default: K = 100 keypoints sampled at rest; trains on a
+    /// laptop CPU in minutes), `small-posed` (small widths, K = 48 sampled on the pose as in the
+    /// paper: the configuration before 2026-12-16), `small-authors` (small-posed with the
+    /// authors' blocks in g and K = 100), `paper` (the authors' sizes; GPU-scale) or a JSON file
+    /// holding an npr-nets NetsConfig.
     #[arg(long, default_value = "small")]
     pub config: String,
-    /// Optimizer steps (default 800).
+    /// Where g samples its keypoints and h looks them up: `posed` (the paper's) or `rest` (on
+    /// the source template at rest, each keypoint anchored there; npr-nets SamplingFrame).
+    #[arg(long, value_parser = parse_sampling)]
+    pub sampling: Option<SamplingFrame>,
+    /// Optimizer steps (default 1200).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Poses per step.
@@ -78,7 +85,9 @@ pub struct TrainArgs {
 /// The network sizes named by `--config`.
 pub fn nets_config(name: &str) -> Result<NetsConfig> {
     Ok(match name {
-        "small" => NetsConfig::small(),
+        "small" => NetsConfig::small_rest(),
+        "small-posed" => NetsConfig::small(),
+        "small-authors" => NetsConfig::small_authors(),
         "paper" | "default" => NetsConfig::default(),
         file => {
             let text = std::fs::read_to_string(file).with_context(|| {
@@ -88,6 +97,23 @@ pub fn nets_config(name: &str) -> Result<NetsConfig> {
                 .with_context(|| format!("{file}: not an npr-nets NetsConfig JSON"))?
         }
     })
+}
+
+pub(crate) fn parse_sampling(name: &str) -> Result<SamplingFrame, String> {
+    match name {
+        "posed" => Ok(SamplingFrame::Posed),
+        "rest" => Ok(SamplingFrame::Rest),
+        _ => Err(format!("`{name}`: expected `posed` or `rest`")),
+    }
+}
+
+/// The network configuration named by `--config`, `--variant` and `--sampling`.
+pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
+    let mut config = args.variant.configure(nets_config(&args.config)?);
+    if let Some(sampling) = args.sampling {
+        config.extractor.sampling = sampling;
+    }
+    Ok(config)
 }
 
 /// How `--poses` and `--train-poses` are read (OBJ template name, glTF frames per clip).
@@ -155,8 +181,10 @@ pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
     let start = Instant::now();
     let data = train_data(args)?;
     let options = TrainOptions {
-        config: args.variant.configure(nets_config(&args.config)?),
-        steps: args.steps.unwrap_or(800),
+        config: configured_nets(args)?,
+        steps: args
+            .steps
+            .unwrap_or(TrainOptions::small(args.variant).steps),
         batch: args.batch,
         lr: args.lr,
         lr_final: args.lr_final,

@@ -65,7 +65,7 @@ fn dump_for_peer(config_name: &str, nets: &PoseNets, case: &Case) {
             .clone()
     };
     let (g, h) = (nets.extractor(), nets.applier());
-    let plan = g.plan(case.tokens.positions(), 0).expect("plan");
+    let plan = g.plan(&case.tokens, 0).expect("plan");
     let z = g.forward(&case.tokens, &plan).unwrap();
     let loss = (squared_sum(z.features()) + squared_sum(z.global())).unwrap();
     let g_grads = loss.backward().unwrap();
@@ -176,7 +176,7 @@ fn nets<M: Measurement>(c: &mut Criterion<M>) {
             .warm_up_time(Duration::from_secs(1))
             .measurement_time(Duration::from_secs(5));
         for (faces, case) in &cases {
-            let plan = g.plan(case.tokens.positions(), 0).expect("plan");
+            let plan = g.plan(&case.tokens, 0).expect("plan");
             group.bench_function(format!("g_forward_{faces}"), |b| {
                 b.iter(|| g.forward(black_box(&case.tokens), &plan).unwrap())
             });
@@ -238,7 +238,7 @@ fn fox_blocks<M: Measurement>(c: &mut Criterion<M>) {
         let nets = PoseNets::new(config, 0, &Device::Cpu).expect("builds");
         print_parameters(&format!("fox {name}"), &nets);
         let g = nets.extractor();
-        let plan = g.plan(tokens.positions(), 0).expect("plan");
+        let plan = g.plan(&tokens, 0).expect("plan");
         group.bench_function(format!("forward/{name}"), |b| {
             b.iter(|| g.forward(black_box(&tokens), &plan).unwrap())
         });

@@ -21,7 +21,8 @@ struct HeadBlock {
 ///
 /// Queries are points of the TARGET template at rest (face centroids for
 /// [`ApplierOutput::Jacobians`], vertices for [`ApplierOutput::Vertices`]); each attends to its
-/// k nearest keypoints plus the global token ([`CrossAttention`]), then a residual head
+/// k nearest keypoints (by their anchors, [`PoseLatent::anchors`]: the posed keypoints
+/// themselves unless the extractor samples at rest) plus the global token ([`CrossAttention`]), then a residual head
 /// `Linear(width → head) · blocks · ReLU · Linear(head → out)` decodes it, its last layer
 /// zero-initialized. The zero output is read as "no deformation": the Jacobian variant returns
 /// `I + out` (the identity Jacobian solves to the template itself, since the solve discards the
@@ -88,7 +89,7 @@ impl PoseApplier {
                 got: 0,
             });
         }
-        let index = KnnIndex::new(&latent.keypoint_positions()?)?;
+        let index = KnnIndex::new(&latent.anchor_positions()?)?;
         let nearest = Neighbourhood::from_knn(
             &index.query(queries, self.config.k.min(index.len()))?,
             self.config.length_scale,
@@ -97,7 +98,7 @@ impl PoseApplier {
         let q = positions_tensor(queries, &self.device)?;
         let a = self.attn.forward(CrossAttentionInput {
             features: latent.features(),
-            keypoints: latent.keypoints(),
+            keypoints: latent.anchors(),
             global: latent.global(),
             queries: &q,
             nearest: &nearest,

@@ -1,6 +1,7 @@
 //! Network sizes: [`NetsConfig::default`] is the authors' configuration (with the project's
 //! blocks in g; [`NetsConfig::with_authors_blocks`] switches to theirs), [`NetsConfig::small`]
-//! one that trains on a 2-core CPU in minutes, [`NetsConfig::small_authors`] small with the
+//! one that trains on a 2-core CPU in minutes, [`NetsConfig::small_rest`] the project's CPU
+//! default (small with K = 100 sampled at rest), [`NetsConfig::small_authors`] small with the
 //! authors' blocks and K = 100.
 
 use serde::{Deserialize, Serialize};
@@ -63,6 +64,25 @@ pub enum FinalBlockKind {
     /// keypoint, `δ = MLP((p_i − p_j) / s)` with the keypoints' length scale), then a residual
     /// MLP: the authors' Point Transformer blocks with `group_all`.
     Vector,
+}
+
+/// Where the extractor samples its levels and finds neighbours, and so where the applier looks up
+/// the keypoints of a target query.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SamplingFrame {
+    /// The paper's: FPS and neighbours on the posed tokens, and each target query (at rest)
+    /// reads its nearest POSED keypoints. Once a limb moves farther than a few keypoint
+    /// spacings, a query of that limb reads the keypoints of whatever moved into its rest
+    /// place, not its own.
+    #[default]
+    Posed,
+    /// FPS and neighbours on the same tokens of the source template at rest
+    /// ([`crate::Tokens::with_rest`]); the attention offsets inside the extractor are still the
+    /// posed ones. Each keypoint keeps its rest position as its anchor
+    /// ([`crate::PoseLatent::anchors`]) and a target query reads its nearest anchors, so it
+    /// always reads the keypoints of its own body part, however far the pose moved them. The
+    /// latent's keypoints are still the posed positions.
+    Rest,
 }
 
 /// The fixed length scales the extractor's neighbour offsets are divided by, one per
@@ -150,6 +170,9 @@ pub struct ExtractorConfig {
     /// after).
     #[serde(default)]
     pub mlp_after_blocks: bool,
+    /// Where the levels are sampled (the paper's: [`SamplingFrame::Posed`]).
+    #[serde(default)]
+    pub sampling: SamplingFrame,
 }
 
 impl Default for ExtractorConfig {
@@ -172,6 +195,7 @@ impl Default for ExtractorConfig {
             transition: TransitionKind::Pooled,
             final_blocks: FinalBlockKind::DotProduct,
             mlp_after_blocks: false,
+            sampling: SamplingFrame::Posed,
         }
     }
 }
@@ -247,6 +271,18 @@ impl NetsConfig {
                 ..ApplierConfig::default()
             },
         }
+    }
+
+    /// The project's CPU default: [`NetsConfig::small`]'s widths with K = 100 keypoints (from
+    /// 400 mid-level points) sampled at rest ([`SamplingFrame::Rest`]). On the embedded body,
+    /// same 800 steps and seed, it lowers held-out PMD by 30 % and out-of-distribution PMD by
+    /// 69 % against `small` (docs/results.md, "Generalization").
+    pub fn small_rest() -> Self {
+        let mut config = Self::small();
+        config.extractor.keypoints = 100;
+        config.extractor.mid_points = 400;
+        config.extractor.sampling = SamplingFrame::Rest;
+        config
     }
 
     /// [`NetsConfig::small`] with the authors' blocks ([`NetsConfig::with_authors_blocks`]) and

@@ -34,6 +34,21 @@ pub enum NetsError {
     /// The tokens are of the wrong kind or their arrays disagree in length.
     #[error("bad tokens: {0}")]
     Tokens(String),
+    /// A latent's anchors do not match its keypoints.
+    #[error(
+        "bad pose latent anchors: shape {anchors:?}, but the keypoints are {keypoints:?}; give one anchor per keypoint"
+    )]
+    AnchorShape {
+        /// Shape of the anchors.
+        anchors: Vec<usize>,
+        /// Shape of the keypoints.
+        keypoints: Vec<usize>,
+    },
+    /// An extractor that samples at rest got tokens without rest positions.
+    #[error(
+        "the extractor samples its levels at rest (SamplingFrame::Rest) but the tokens carry no rest positions; build them with Tokens::with_rest(the template's token positions)"
+    )]
+    MissingRest,
     /// A pose latent has inconsistent shapes.
     #[error(
         "bad pose latent: keypoints {keypoints:?}, features {features:?}, global {global:?}; expected [K, 3], [K, {dim}] and [{dim}]"

@@ -11,7 +11,7 @@ use crate::layers::{
 };
 use crate::{
     ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, NetsError, PoseLatent, Result,
-    Tokens, TransitionKind,
+    SamplingFrame, Tokens, TransitionKind,
 };
 
 /// The sampling and neighbourhoods of one input, computed outside autograd with npr-geom.
@@ -26,6 +26,8 @@ pub struct ExtractorPlan {
     input: Vec<u32>,
     positions: [Tensor; 3],
     keypoints: Vec<DVec3>,
+    /// The keypoints' rest positions `#K by 3` when sampled at rest ([`SamplingFrame::Rest`]).
+    anchors: Option<Tensor>,
     /// Neighbours within levels 0, 1, 2.
     within: [Neighbourhood; 3],
     /// Neighbours of level-1 points among level 0, and of level-2 among level 1.
@@ -63,6 +65,18 @@ struct Levels {
 }
 
 impl Levels {
+    /// The same rows and neighbours at other positions of the same tokens, `positions  #N by
+    /// 3` (the posed positions of tokens sampled at rest).
+    fn move_to(&mut self, positions: &[DVec3]) {
+        let gather = |from: &[DVec3], rows: &[u32]| -> Vec<DVec3> {
+            rows.iter().map(|&i| from[i as usize]).collect()
+        };
+        let p0 = gather(positions, &self.input);
+        let p1 = gather(&p0, &self.centres[0]);
+        let p2 = gather(&p1, &self.centres[1]);
+        self.points = [p0, p1, p2];
+    }
+
     fn sample(cfg: &ExtractorConfig, positions: &[DVec3], start: usize) -> Result<Self> {
         if positions.len() < cfg.keypoints {
             return Err(NetsError::TooFewPoints {
@@ -325,11 +339,23 @@ impl PoseExtractor {
         &self.config
     }
 
-    /// Samples and finds neighbours for tokens at `positions`, every FPS starting at token
-    /// `start`; offsets are divided by the configured [`crate::ExtractorScales`].
-    pub fn plan(&self, positions: &[DVec3], start: usize) -> Result<ExtractorPlan> {
+    /// Samples and finds neighbours for `tokens`, every FPS starting at token `start`, on their
+    /// posed positions or, for [`SamplingFrame::Rest`], on their rest positions
+    /// ([`Tokens::with_rest`]); offsets are divided by the configured
+    /// [`crate::ExtractorScales`].
+    pub fn plan(&self, tokens: &Tokens, start: usize) -> Result<ExtractorPlan> {
         let cfg = &self.config;
-        let levels = Levels::sample(cfg, positions, start)?;
+        let positions = tokens.positions();
+        let (levels, anchors) = match cfg.sampling {
+            SamplingFrame::Posed => (Levels::sample(cfg, positions, start)?, None),
+            SamplingFrame::Rest => {
+                let rest = tokens.rest().ok_or(NetsError::MissingRest)?;
+                let mut levels = Levels::sample(cfg, rest, start)?;
+                let anchors = positions_tensor(&levels.points[2], &self.device)?;
+                levels.move_to(positions);
+                (levels, Some(anchors))
+            }
+        };
         let s = &cfg.length_scales;
         let dev = &self.device;
         let wrap = |n: &Neighbours, scale: f64| -> Result<Neighbourhood> {
@@ -351,6 +377,7 @@ impl PoseExtractor {
             down: [wrap(d1, s.down_mid)?, wrap(d2, s.down_keypoints)?],
             centres: [rows(c1)?, rows(c2)?],
             keypoints: levels.points[2].clone(),
+            anchors,
             input: levels.input,
         })
     }
@@ -394,12 +421,16 @@ impl PoseExtractor {
             x = block.forward(&x, p2)?;
         }
         let global = self.global_code(&x)?;
-        PoseLatent::new(p2.clone(), x, global, self.config.latent_dim)
+        let latent = PoseLatent::new(p2.clone(), x, global, self.config.latent_dim)?;
+        match &plan.anchors {
+            Some(anchors) => latent.with_anchors(anchors.clone()),
+            None => Ok(latent),
+        }
     }
 
     /// [`PoseExtractor::plan`] then [`PoseExtractor::forward`].
     pub fn extract(&self, tokens: &Tokens, start: usize) -> Result<PoseLatent> {
-        self.forward(tokens, &self.plan(tokens.positions(), start)?)
+        self.forward(tokens, &self.plan(tokens, start)?)
     }
 
     /// The global code `z = MLP(max over keypoints of features)`: `#K by D` → `D`.

@@ -12,13 +12,19 @@ use crate::{NetsError, PoseExtractor, Result};
 /// - `global  D`: `z = MLP(max-pool of features)`, a function of the features only, so a latent
 ///   generated elsewhere (keypoints and features) is completed with
 ///   [`PoseLatent::recompute_global`].
+/// - `anchors  #K by 3`: where the applier looks each keypoint up from a target query: the
+///   keypoints themselves (the paper's), or their positions on the source template at rest for
+///   an extractor that samples at rest ([`crate::SamplingFrame::Rest`]).
 ///
-/// The keypoints are an unordered set: their order is FPS order, which differs between poses.
+/// The keypoints are an unordered set (each with its feature row and anchor): their order is
+/// FPS order, which differs between poses.
 #[derive(Clone, Debug)]
 pub struct PoseLatent {
     keypoints: Tensor,
     features: Tensor,
     global: Tensor,
+    /// `None`: the keypoints are their own anchors.
+    anchors: Option<Tensor>,
 }
 
 impl PoseLatent {
@@ -36,10 +42,33 @@ impl PoseLatent {
             });
         }
         Ok(Self {
+            anchors: None,
             keypoints,
             features,
             global,
         })
+    }
+
+    /// The same latent with other anchors `#K by 3` (see the type's documentation).
+    pub fn with_anchors(mut self, anchors: Tensor) -> Result<Self> {
+        if anchors.dims() != self.keypoints.dims() {
+            return Err(NetsError::AnchorShape {
+                anchors: anchors.dims().to_vec(),
+                keypoints: self.keypoints.dims().to_vec(),
+            });
+        }
+        self.anchors = Some(anchors);
+        Ok(self)
+    }
+
+    /// The same latent with `anchors` if `Some`, else its keypoints as anchors: how a latent
+    /// rebuilt from new keypoints and features keeps the anchors of the one it came from
+    /// ([`PoseLatent::separate_anchors`]).
+    pub fn with_anchors_of(self, anchors: Option<&Tensor>) -> Result<Self> {
+        match anchors {
+            Some(a) => self.with_anchors(a.clone()),
+            None => Ok(self),
+        }
     }
 
     /// A latent from keypoints and features (for example sampled by a diffusion model), its
@@ -53,9 +82,11 @@ impl PoseLatent {
         Self::new(keypoints, features, global, extractor.config().latent_dim)
     }
 
-    /// The same keypoints and features with the global code recomputed by `extractor`.
+    /// The same keypoints, features and anchors with the global code recomputed by
+    /// `extractor`.
     pub fn recompute_global(&self, extractor: &PoseExtractor) -> Result<Self> {
-        Self::from_keypoints(self.keypoints.clone(), self.features.clone(), extractor)
+        Self::from_keypoints(self.keypoints.clone(), self.features.clone(), extractor)?
+            .with_anchors_of(self.separate_anchors())
     }
 
     /// `#K by 3`.
@@ -73,6 +104,19 @@ impl PoseLatent {
         &self.global
     }
 
+    /// `#K by 3`: the anchors, which are the keypoints unless set apart
+    /// ([`PoseLatent::with_anchors`]).
+    pub fn anchors(&self) -> &Tensor {
+        self.anchors.as_ref().unwrap_or(&self.keypoints)
+    }
+
+    /// The anchors when they are not the keypoints (an extractor sampling at rest): what a
+    /// latent with moved keypoints must keep, while one whose keypoints are its anchors follows
+    /// its keypoints.
+    pub fn separate_anchors(&self) -> Option<&Tensor> {
+        self.anchors.as_ref()
+    }
+
     /// Number of keypoints `K`.
     pub fn len(&self) -> usize {
         self.keypoints.dims()[0]
@@ -83,14 +127,23 @@ impl PoseLatent {
         self.len() == 0
     }
 
-    /// The keypoints copied to the host, for nearest-neighbour queries.
+    /// The keypoints copied to the host.
     pub fn keypoint_positions(&self) -> Result<Vec<DVec3>> {
-        Ok(self
-            .keypoints
-            .to_dtype(candle_core::DType::F64)?
-            .to_vec2::<f64>()?
-            .into_iter()
-            .map(|p| DVec3::new(p[0], p[1], p[2]))
-            .collect())
+        host_points(&self.keypoints)
     }
+
+    /// The anchors copied to the host, for the applier's nearest-neighbour queries.
+    pub fn anchor_positions(&self) -> Result<Vec<DVec3>> {
+        host_points(self.anchors())
+    }
+}
+
+/// `#K by 3` f32 on any device → host points.
+fn host_points(points: &Tensor) -> Result<Vec<DVec3>> {
+    Ok(points
+        .to_dtype(candle_core::DType::F64)?
+        .to_vec2::<f64>()?
+        .into_iter()
+        .map(|p| DVec3::new(p[0], p[1], p[2]))
+        .collect())
 }

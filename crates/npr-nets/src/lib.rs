@@ -56,7 +56,7 @@ pub use applier::PoseApplier;
 pub use atomic::{recover_dir, write_dir_atomically};
 pub use config::{
     ApplierConfig, ApplierOutput, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig,
-    TokenKind, TransitionKind,
+    SamplingFrame, TokenKind, TransitionKind,
 };
 pub use error::{NetsError, Result};
 pub use extractor::{ExtractorPlan, PoseExtractor};

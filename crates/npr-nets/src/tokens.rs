@@ -6,11 +6,14 @@ use npr_geom::{DVec3, TriMesh};
 use crate::{NetsError, Result, TokenKind};
 
 /// `#N` tokens: positions `P  #N by 3` (for sampling, neighbours and positional terms) and input
-/// features `X  #N by C` (`C` = [`TokenKind::channels`]), row-major f32.
+/// features `X  #N by C` (`C` = [`TokenKind::channels`]), row-major f32; optionally the same
+/// tokens' positions on the template at rest `R  #N by 3`, which an extractor sampling at rest
+/// ([`crate::SamplingFrame::Rest`]) needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tokens {
     kind: TokenKind,
     positions: Vec<DVec3>,
+    rest: Option<Vec<DVec3>>,
     features: Vec<f32>,
 }
 
@@ -21,6 +24,7 @@ impl Tokens {
         Ok(Self {
             kind: TokenKind::Faces,
             positions: face_centroids(pose),
+            rest: None,
             features: FaceJacobians::of_pose(template, pose)?.to_f32_flat(),
         })
     }
@@ -35,6 +39,7 @@ impl Tokens {
         Self {
             kind: TokenKind::Vertices,
             positions,
+            rest: None,
             features,
         }
     }
@@ -52,8 +57,24 @@ impl Tokens {
         Ok(Self {
             kind,
             positions,
+            rest: None,
             features,
         })
+    }
+
+    /// The same tokens with their positions on the template at rest, `rest  #N by 3` (face
+    /// centroids or vertices of the unposed template, in the same order).
+    pub fn with_rest(mut self, rest: Vec<DVec3>) -> Result<Self> {
+        if rest.len() != self.positions.len() {
+            return Err(NetsError::Tokens(format!(
+                "{} tokens need {} rest positions, got {}",
+                self.positions.len(),
+                self.positions.len(),
+                rest.len()
+            )));
+        }
+        self.rest = Some(rest);
+        Ok(self)
     }
 
     /// The token kind.
@@ -74,6 +95,11 @@ impl Tokens {
     /// `P  #N by 3`.
     pub fn positions(&self) -> &[DVec3] {
         &self.positions
+    }
+
+    /// `R  #N by 3`, when given ([`Tokens::with_rest`]).
+    pub fn rest(&self) -> Option<&[DVec3]> {
+        self.rest.as_deref()
     }
 
     /// `X  #N by C`, row-major.

@@ -9,8 +9,8 @@ use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
 use npr_nets::layers::{Neighbourhood, NormKind, Pooling, TransitionAttention};
 use npr_nets::{
-    ExtractorConfig, FinalBlockKind, NetsConfig, NetsError, PoseLatent, PoseNets, TokenKind,
-    Tokens, TransitionKind,
+    ExtractorConfig, FinalBlockKind, NetsConfig, NetsError, PoseLatent, PoseNets, SamplingFrame,
+    TokenKind, Tokens, TransitionKind,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -143,7 +143,7 @@ fn assert_every_parameter_learns(config: NetsConfig) {
     let nets = PoseNets::new(config, 5, &Device::Cpu).unwrap();
     let (template, pose) = fox_frame();
     let (tokens, queries) = tokens_for(config.extractor.tokens);
-    let plan = nets.extractor().plan(tokens.positions(), 0).unwrap();
+    let plan = nets.extractor().plan(&tokens, 0).unwrap();
     let target = match config.extractor.tokens {
         TokenKind::Faces => {
             let grads = FaceGradients::new(&template).unwrap();
@@ -638,4 +638,87 @@ fn complete_neighbourhood_lists_every_point_for_every_point() {
     // (p_3 − p_1) / 2
     let o: Vec<f32> = offsets.get(1).unwrap().get(3).unwrap().to_vec1().unwrap();
     assert_eq!(o, [-1.0, 0.0, 3.0]);
+}
+
+/// The small face configuration sampling at `sampling`.
+fn sampling_at(sampling: SamplingFrame) -> NetsConfig {
+    let mut config = NetsConfig::small();
+    config.extractor.sampling = sampling;
+    config
+}
+
+#[test]
+fn sampling_at_rest_equals_posed_sampling_when_rest_is_the_pose() {
+    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let queries = tokens.positions().to_vec();
+    let at_rest = tokens.clone().with_rest(queries.clone()).unwrap();
+    let posed = PoseNets::new(sampling_at(SamplingFrame::Posed), 11, &Device::Cpu).unwrap();
+    let rest = PoseNets::new(sampling_at(SamplingFrame::Rest), 11, &Device::Cpu).unwrap();
+    let a = posed.extractor().extract(&tokens, 0).unwrap();
+    let b = rest.extractor().extract(&at_rest, 0).unwrap();
+    for (x, y) in [
+        (a.keypoints(), b.keypoints()),
+        (a.features(), b.features()),
+        (a.global(), b.global()),
+        (a.anchors(), b.anchors()),
+    ] {
+        assert_eq!(max_diff(x, y), 0.0);
+    }
+    let ja = posed.applier().forward(&a, &queries).unwrap();
+    let jb = rest.applier().forward(&b, &queries).unwrap();
+    assert_eq!(max_diff(&ja, &jb), 0.0);
+}
+
+#[test]
+fn sampling_at_rest_anchors_each_posed_keypoint_at_its_rest_token() {
+    // The Fox frame's tokens, "at rest" in the template's face centroids.
+    let (tokens, rest) = tokens_for(TokenKind::Faces);
+    let tokens = tokens.with_rest(rest.clone()).unwrap();
+    let nets = PoseNets::new(sampling_at(SamplingFrame::Rest), 12, &Device::Cpu).unwrap();
+    let latent = nets.extractor().extract(&tokens, 0).unwrap();
+    let keypoints = latent.keypoint_positions().unwrap();
+    let anchors = latent.anchor_positions().unwrap();
+    let mut moved = 0;
+    for (p, a) in keypoints.iter().zip(&anchors) {
+        // The token whose posed centroid is the keypoint has the anchor as its rest centroid.
+        let i = tokens
+            .positions()
+            .iter()
+            .position(|q| (q.as_vec3() - p.as_vec3()).length() == 0.0)
+            .expect("every keypoint is a posed token position");
+        assert!(
+            (rest[i] - *a).length() < 1e-6,
+            "keypoint {p} anchored at {a}"
+        );
+        moved += usize::from((*p - *a).length() > 1e-3);
+    }
+    assert!(moved > 0, "the Fox frame is posed, so some keypoints moved");
+    // The anchors are an FPS of the rest positions, the same for every pose of the template.
+    let other = PoseNets::new(sampling_at(SamplingFrame::Rest), 13, &Device::Cpu).unwrap();
+    let again = other.extractor().extract(&tokens, 0).unwrap();
+    assert_eq!(max_diff(latent.anchors(), again.anchors()), 0.0);
+}
+
+#[test]
+fn sampling_at_rest_needs_rest_positions() {
+    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let nets = PoseNets::new(sampling_at(SamplingFrame::Rest), 14, &Device::Cpu).unwrap();
+    let err = nets.extractor().extract(&tokens, 0).unwrap_err();
+    assert!(matches!(err, NetsError::MissingRest), "{err}");
+    assert!(err.to_string().contains("Tokens::with_rest"), "{err}");
+    let short = tokens.with_rest(vec![DVec3::ZERO; 3]).unwrap_err();
+    assert!(short.to_string().contains("rest positions"), "{short}");
+}
+
+#[test]
+fn configurations_without_a_sampling_frame_read_as_posed() {
+    let mut json = serde_json::to_value(NetsConfig::small()).unwrap();
+    json["extractor"]
+        .as_object_mut()
+        .unwrap()
+        .remove("sampling")
+        .expect("the field is written");
+    let read: NetsConfig = serde_json::from_value(json).unwrap();
+    assert_eq!(read.extractor.sampling, SamplingFrame::Posed);
+    assert_eq!(read, NetsConfig::small());
 }

@@ -44,7 +44,7 @@ fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
     // Length scales measured on the template at rest, as training does.
     let config = config.with_length_scales_of(&queries).unwrap();
     let nets = PoseNets::new(config, 42, &Device::Cpu).unwrap();
-    let plan = nets.extractor().plan(tokens.positions(), 0).unwrap();
+    let plan = nets.extractor().plan(&tokens, 0).unwrap();
     let predict = || -> Tensor {
         let latent = nets.extractor().forward(&tokens, &plan).unwrap();
         let out = nets.applier().forward(&latent, &queries).unwrap();

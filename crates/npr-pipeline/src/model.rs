@@ -105,15 +105,18 @@ impl PoseModel {
             .prepared()
             .mesh()
             .check_same_connectivity(prepared_pose)?;
-        Ok(match &self.source_grads {
+        let tokens = match &self.source_grads {
             Some(grads) => Tokens::faces(grads, prepared_pose)?,
             None => Tokens::vertices(prepared_pose),
-        })
+        };
+        // The source template's queries are the same tokens at rest (face centroids or
+        // vertices), which an extractor sampling at rest needs.
+        Ok(tokens.with_rest(self.source.queries().to_vec())?)
     }
 
     /// The sampling plan of `tokens` (deterministic: every FPS starts at token 0).
     pub fn plan(&self, tokens: &Tokens) -> Result<ExtractorPlan> {
-        Ok(self.nets.extractor().plan(tokens.positions(), 0)?)
+        Ok(self.nets.extractor().plan(tokens, 0)?)
     }
 
     /// Encodes a pose already in the normalized source frame.

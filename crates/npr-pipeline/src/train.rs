@@ -46,12 +46,13 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
-    /// The small configuration of `variant`, 800 steps at 1e-3 decaying to 1e-4, batch 1:
-    /// about eight minutes on a 2-core CPU for the embedded body.
+    /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 1200
+    /// steps at 1e-3 decaying to 1e-4, batch 1: under ten minutes on a 2-core CPU for the
+    /// embedded body.
     pub fn small(variant: Variant) -> Self {
         Self {
-            config: variant.configure(NetsConfig::small()),
-            steps: 800,
+            config: variant.configure(NetsConfig::small_rest()),
+            steps: 1200,
             batch: 1,
             lr: 1e-3,
             lr_final: 1e-4,

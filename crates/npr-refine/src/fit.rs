@@ -155,7 +155,8 @@ impl Fitter {
                     l.features().detach(),
                     l.global().detach(),
                     d,
-                )?)
+                )?
+                .with_anchors_of(l.separate_anchors().map(Tensor::detach).as_ref())?)
             })
             .collect::<Result<Vec<_>>>()?;
         let frozen = FrozenNets::new(nets)?;

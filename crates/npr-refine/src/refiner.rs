@@ -84,13 +84,14 @@ impl Refiner {
     }
 
     /// `α(Z)`: the refined keypoints and features, with the global code recomputed from the
-    /// refined features by the (frozen) `extractor` ([`PoseLatent::from_keypoints`]). The
-    /// anchors stay the input's: they say where each keypoint sits on the source template at
-    /// rest, which refinement does not change.
+    /// refined features by the (frozen) `extractor` ([`PoseLatent::from_keypoints`]). Separate
+    /// anchors (an extractor sampling at rest) stay the input's: they say where each keypoint
+    /// sits on the source template at rest, which refinement does not change; otherwise the
+    /// refined keypoints are their own anchors, so h's keypoint lookup follows them.
     pub fn refine(&self, latent: &PoseLatent, extractor: &PoseExtractor) -> Result<PoseLatent> {
         let (keypoints, features) = self.forward(latent.keypoints(), latent.features())?;
         Ok(PoseLatent::from_keypoints(keypoints, features, extractor)?
-            .with_anchors(latent.anchors().clone())?)
+            .with_anchors_of(latent.separate_anchors())?)
     }
 }
 

@@ -9,14 +9,19 @@ use npr_refine::{
     Refinement, fit,
 };
 
-use common::{bits, options, parameter_bits, problem};
+use common::{bits, options, parameter_bits, problem, problem_sampled};
+use npr_nets::SamplingFrame;
 
 /// At step 0 the refined decode equals the unrefined one bit for bit, for both variants, and
 /// freezing g and h does not change a bit of h's output.
 #[test]
 fn alpha_is_the_identity_at_initialization() {
-    for jacobian in [true, false] {
-        let p = problem(jacobian, 2);
+    for (jacobian, sampling) in [
+        (true, SamplingFrame::Posed),
+        (false, SamplingFrame::Posed),
+        (true, SamplingFrame::Rest),
+    ] {
+        let p = problem_sampled(jacobian, 2, sampling);
         let frozen = FrozenNets::new(&p.nets).unwrap();
         let alpha = Refinement::new(options(&p, 1).refiner, 11, &Device::Cpu).unwrap();
         for latent in &p.latents {
@@ -24,6 +29,11 @@ fn alpha_is_the_identity_at_initialization() {
             assert_eq!(bits(refined.keypoints()), bits(latent.keypoints()));
             assert_eq!(bits(refined.features()), bits(latent.features()));
             assert_eq!(bits(refined.global()), bits(latent.global()));
+            assert_eq!(bits(refined.anchors()), bits(latent.anchors()));
+            assert_eq!(
+                refined.separate_anchors().is_some(),
+                sampling == SamplingFrame::Rest
+            );
             let plain = frozen.decode(latent, &p.target).unwrap();
             assert_eq!(
                 bits(&frozen.decode(&refined, &p.target).unwrap()),

@@ -8,7 +8,7 @@ use candle_core::{Device, Tensor};
 use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, TriMesh};
-use npr_nets::{NetsConfig, PoseLatent, PoseNets, Tokens};
+use npr_nets::{NetsConfig, PoseLatent, PoseNets, SamplingFrame, Tokens};
 use npr_refine::{FitOptions, RefineTarget};
 
 /// The source template: 16 × 8 vertices, 256 faces.
@@ -74,13 +74,19 @@ pub struct Problem {
 /// `poses` latents of the bent source, networks seeded with 3, the applier's zero output layer
 /// replaced by a small deterministic one (so h depends on the latent and gradients reach α).
 pub fn problem(jacobian: bool, poses: usize) -> Problem {
+    problem_sampled(jacobian, poses, SamplingFrame::Posed)
+}
+
+/// [`problem`] with g sampling its keypoints in `sampling`'s frame.
+pub fn problem_sampled(jacobian: bool, poses: usize, sampling: SamplingFrame) -> Problem {
     let source = source();
     let rest = if jacobian {
         face_centroids(&source)
     } else {
         source.positions().to_vec()
     };
-    let config = config(jacobian).with_length_scales_of(&rest).unwrap();
+    let mut config = config(jacobian).with_length_scales_of(&rest).unwrap();
+    config.extractor.sampling = sampling;
     let nets = PoseNets::new(config, 3, &Device::Cpu).unwrap();
     for (name, var) in nets.varmap().data().lock().unwrap().iter() {
         if name.starts_with("applier.out.") {
@@ -101,6 +107,7 @@ pub fn problem(jacobian: bool, poses: usize) -> Problem {
             } else {
                 Tokens::vertices(&posed)
             };
+            let tokens = tokens.with_rest(rest.clone()).unwrap();
             nets.extractor().extract(&tokens, 0).unwrap()
         })
         .collect();
