@@ -56,6 +56,9 @@ pub struct EvalRunArgs {
     /// small configuration's).
     #[arg(long, value_parser = crate::train::parse_sampling)]
     pub sampling: Option<SamplingFrame>,
+    /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
+    #[arg(long, default_value_t = 0.0)]
+    pub anchor_jitter: f64,
 }
 
 impl EvalRunArgs {
@@ -64,6 +67,7 @@ impl EvalRunArgs {
         let mut options = TrainOptions {
             steps,
             seed: self.seed,
+            anchor_jitter: self.anchor_jitter,
             ..TrainOptions::small(variant)
         };
         if let Some(sampling) = self.sampling {

@@ -62,6 +62,10 @@ pub struct TrainArgs {
     /// Learning rate at the last step (half-cosine decay in between).
     #[arg(long, default_value_t = 1e-4)]
     pub lr_final: f64,
+    /// Gaussian jitter of the keypoint anchors during training, in applier length scales (0:
+    /// none).
+    #[arg(long, default_value_t = 0.0)]
+    pub anchor_jitter: f64,
     /// Seed of the initialization and the pose order (same seed, same model).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -189,6 +193,7 @@ pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
         lr: args.lr,
         lr_final: args.lr_final,
         seed: args.seed,
+        anchor_jitter: args.anchor_jitter,
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {

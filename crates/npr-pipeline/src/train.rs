@@ -10,12 +10,13 @@ use candle_core::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::PoseSet;
 use npr_nets::{
-    Adam, AdamConfig, ExtractorPlan, NetsConfig, PoseNets, Tokens, recover_dir,
+    Adam, AdamConfig, ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens, recover_dir,
     write_dir_atomically,
 };
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::eval::{EvalReport, EvalSet};
@@ -43,6 +44,11 @@ pub struct TrainOptions {
     pub adam: AdamConfig,
     /// Seed of the initialization and of the pose order.
     pub seed: u64,
+    /// Standard deviation of a seeded Gaussian offset added to every keypoint's anchor at every
+    /// training step, in applier length scales (0: none). h then learns keypoint lookups that
+    /// tolerate a target whose parts sit a little elsewhere than the source's.
+    #[serde(default)]
+    pub anchor_jitter: f64,
 }
 
 impl TrainOptions {
@@ -58,6 +64,7 @@ impl TrainOptions {
             lr_final: 1e-4,
             adam: AdamConfig::default(),
             seed: 0,
+            anchor_jitter: 0.0,
         }
     }
 
@@ -84,6 +91,15 @@ impl TrainOptions {
         }
         if self.batch == 0 {
             return bad("batch", "must be at least 1".into());
+        }
+        if !(self.anchor_jitter >= 0.0 && self.anchor_jitter.is_finite()) {
+            return bad(
+                "anchor_jitter",
+                format!(
+                    "{}: use 0 (none) or a positive number of length scales such as 0.5",
+                    self.anchor_jitter
+                ),
+            );
         }
         if !(self.lr > 0.0 && self.lr.is_finite() && self.lr_final >= 0.0) {
             return bad(
@@ -388,13 +404,14 @@ impl Trainer {
         let lr = self.options.lr_at(self.step);
         let mut total: Option<Tensor> = None;
         let indices = self.batch_indices(self.step);
-        for &i in &indices {
+        for (slot, &i) in indices.iter().enumerate() {
             let ex = &self.examples[i];
             let latent = self
                 .model
                 .nets()
                 .extractor()
                 .forward(&ex.tokens, &ex.plan)?;
+            let latent = self.jitter_anchors(latent, slot as u64)?;
             let predicted = self.model.decode_tensor(&latent, self.model.source())?;
             let loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
             total = Some(match total {
@@ -417,6 +434,29 @@ impl Trainer {
         self.loss_sum += value as f64;
         self.loss_count += 1;
         Ok(value)
+    }
+
+    /// `latent` with its anchors moved by `anchor_jitter` applier length scales of Gaussian
+    /// noise, seeded by the seed, the step and the batch slot (so a resumed run draws the same).
+    fn jitter_anchors(&self, latent: PoseLatent, slot: u64) -> Result<PoseLatent> {
+        if self.options.anchor_jitter == 0.0 {
+            return Ok(latent);
+        }
+        let sigma = self.options.anchor_jitter * self.options.config.applier.length_scale;
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            self.options.seed
+                ^ 0xA5A5_5A5A_0F0F_F0F0
+                ^ self.step.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ slot.wrapping_mul(0xC2B2_AE3D_27D4_EB4F),
+        );
+        let normal = Normal::new(0.0, sigma).expect("sigma is finite and positive");
+        let anchors = latent.anchors();
+        let noise: Vec<f32> = (0..anchors.elem_count())
+            .map(|_| normal.sample(&mut rng) as f32)
+            .collect();
+        let noise = Tensor::from_vec(noise, anchors.dims(), anchors.device())?;
+        let moved = (anchors + noise)?;
+        Ok(latent.with_anchors(moved)?)
     }
 
     /// Trains up to `until` steps (at most the configured steps), evaluating and
@@ -701,6 +741,11 @@ fn check_resume(
         ("lr", s.lr.to_string(), o.lr.to_string()),
         ("lr_final", s.lr_final.to_string(), o.lr_final.to_string()),
         ("seed", s.seed.to_string(), o.seed.to_string()),
+        (
+            "anchor_jitter",
+            s.anchor_jitter.to_string(),
+            o.anchor_jitter.to_string(),
+        ),
         ("adam", format!("{:?}", s.adam), format!("{:?}", o.adam)),
     ] {
         if a != b {

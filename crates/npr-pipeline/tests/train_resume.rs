@@ -170,3 +170,58 @@ fn model_folder_round_trips_and_transfers_identically() {
     let err = PoseModel::load(root.path(), &Device::Cpu).unwrap_err();
     assert!(err.to_string().contains("not a model folder"), "{err}");
 }
+
+#[test]
+fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let plain = root.path().join("plain");
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    let opts = TrainOptions {
+        steps: 4,
+        ..options(Variant::Jacobian)
+    };
+    let jittered = TrainOptions {
+        anchor_jitter: 0.5,
+        ..opts
+    };
+    Trainer::new(&data, opts, &plain, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN)
+        .unwrap();
+    Trainer::new(&data, jittered, &straight, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN)
+        .unwrap();
+    assert_ne!(weights(&plain), weights(&straight), "the jitter is used");
+    Trainer::new(&data, jittered, &killed, false, &Device::Cpu)
+        .unwrap()
+        .run_until(3, &RUN)
+        .unwrap();
+    let mut resumed = Trainer::new(&data, jittered, &killed, false, &Device::Cpu).unwrap();
+    assert_eq!(resumed.resumed_from(), 2);
+    resumed.run(&RUN).unwrap();
+    assert_eq!(weights(&straight), weights(&killed));
+    // A run with another jitter is not resumed from these checkpoints.
+    let other = TrainOptions {
+        anchor_jitter: 1.0,
+        ..opts
+    };
+    let err = Trainer::new(&data, other, &killed, false, &Device::Cpu).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PipelineError::ResumeMismatch {
+                field: "anchor_jitter",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let bad = TrainOptions {
+        anchor_jitter: f64::NAN,
+        ..opts
+    };
+    let err = Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
+    assert!(err.to_string().contains("anchor_jitter"), "{err}");
+}
