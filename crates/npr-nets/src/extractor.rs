@@ -421,11 +421,8 @@ impl PoseExtractor {
             x = block.forward(&x, p2)?;
         }
         let global = self.global_code(&x)?;
-        let latent = PoseLatent::new(p2.clone(), x, global, self.config.latent_dim)?;
-        match &plan.anchors {
-            Some(anchors) => latent.with_anchors(anchors.clone()),
-            None => Ok(latent),
-        }
+        PoseLatent::new(p2.clone(), x, global, self.config.latent_dim)?
+            .with_anchors_of(plan.anchors.as_ref())
     }
 
     /// [`PoseExtractor::plan`] then [`PoseExtractor::forward`].
