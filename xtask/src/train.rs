@@ -50,7 +50,7 @@ pub struct TrainArgs {
     /// the source template at rest, each keypoint anchored there; npr-nets SamplingFrame).
     #[arg(long, value_parser = parse_sampling)]
     pub sampling: Option<SamplingFrame>,
-    /// Optimizer steps (default 1200).
+    /// Optimizer steps (default 2000).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Poses per step.

@@ -52,13 +52,13 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
-    /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 1200
-    /// steps at 1e-3 decaying to 1e-4, batch 1: under ten minutes on a 2-core CPU for the
-    /// embedded body.
+    /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 2000
+    /// steps at 1e-3 decaying to 1e-4, batch 1: about eight and a half minutes on an idle 2-core
+    /// CPU for the embedded body.
     pub fn small(variant: Variant) -> Self {
         Self {
             config: variant.configure(NetsConfig::small_rest()),
-            steps: 1200,
+            steps: 2000,
             batch: 1,
             lr: 1e-3,
             lr_final: 1e-4,
