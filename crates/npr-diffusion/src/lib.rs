@@ -1,0 +1,58 @@
+//! # npr-diffusion
+//!
+//! The cascaded latent diffusion of Sec. 3.5: a generative model of one identity's pose latents
+//! (`K` keypoints `Z  K by 3` with features `H  K by D`), trained on the latents the pose
+//! extractor g gives its training poses, whose samples any pose applier h decodes on any
+//! target.
+//!
+//! - [`NoiseSchedule`]: DDPM with `T = 1000` and β linear from 1e-4 to 5e-2 (Appendix A.1), the
+//!   closed forms `ᾱ_t`, the posterior `q(x_{t−1} | x_t, x_0)`, the ancestral step (Eq. 9–10
+//!   plus the posterior noise term the printed equations omit) and the DDIM step.
+//! - [`SetDenoiser`]: a transformer over the `K` tokens with no positional index (permutation
+//!   equivariant), time through adaptive LayerNorm ([`SetBlock`], [`TimestepEmbedding`]).
+//! - [`KeypointDiffusion`] (stage 1, Eq. 7) and [`FeatureDiffusion`] (stage 2, Eq. 8, each token
+//!   conditioned on its own keypoint); for an extractor sampling at rest both condition every
+//!   token on its own anchor too (see [`KeypointDiffusion`]'s module).
+//! - [`LatentSet`] (the training latents, checked to share one set of anchors), [`LatentStats`]
+//!   (per-channel standardization stored with the model), [`LatentDiffusion`] (both stages, the
+//!   schedule, the statistics and anchors; a folder on disk).
+//! - [`Trainer`] / [`train`]: Adam on `L_Z + L_H`, seeded batches, atomic checkpoints from
+//!   which a killed run resumes bit for bit; [`LatentDiffusion::sample`]: seeded DDPM or DDIM
+//!   sampling of complete [`npr_nets::PoseLatent`]s (the global code recomputed by g).
+//!
+//! Choices the paper leaves open, decided here: standardization per channel over all
+//! keypoints of all training latents; denoisers of width 128, 4 blocks, 4 heads on the CPU
+//! ([`DiffusionConfig::small`]) and SALAD's 512 / 6 / 4 ([`DiffusionConfig::paper`]);
+//! sinusoidal timestep features through an MLP, injected by adaptive LayerNorm instead of
+//! SALAD's gated linear layers; both stages trained together, stage 2 on the clean keypoints;
+//! batch 32 with a cosine learning-rate decay from the paper's 1e-3 ([`TrainOptions::small`]).
+//!
+//! Networks run in f32; the schedule's coefficients are computed in f64.
+
+mod block;
+mod config;
+mod data;
+mod denoiser;
+mod error;
+mod model;
+mod sample;
+mod schedule;
+mod stages;
+mod stats;
+mod time_embedding;
+mod train;
+
+pub use block::SetBlock;
+pub use config::{DiffusionConfig, TrainOptions};
+pub use data::LatentSet;
+pub use denoiser::{DenoiserConfig, SetDenoiser};
+pub use error::{DiffusionError, Result};
+pub use model::{DIFFUSION_FORMAT, LatentDiffusion, LatentShape};
+pub use sample::{DDIM_CLIP, SampleOptions, SampleProgress, Sampler, Stage};
+pub use schedule::{DdimStep, NoiseSchedule, ReverseStep, ScheduleConfig};
+pub use stages::{FeatureDiffusion, KeypointDiffusion};
+pub use stats::{LatentStats, MIN_STD};
+pub use time_embedding::TimestepEmbedding;
+pub use train::{
+    CheckpointPolicy, StepDraw, StepLosses, TRAIN_STATE_FORMAT, Trained, Trainer, train,
+};
