@@ -13,10 +13,12 @@ use npr_data::{DataPaths, PoseSet, sumner};
 use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
 use npr_geom::io::gltf::{MorphExportOptions, write_morph_animation};
 use npr_pipeline::{EvalSet, PoseModel, RunOptions, TrainData, Trainer, Variant};
+use npr_refine::Refinement;
 use npr_render::View;
 
 use crate::eval_body::EvalRunArgs;
 use crate::pictures::{Row, write_rows};
+use crate::refine::fit_or_reuse;
 use crate::workspace_root;
 
 /// Options of `cargo xtask eval-animals`.
@@ -104,7 +106,13 @@ struct Outcome {
     transfers: Vec<npr_geom::TriMesh>,
 }
 
-fn transfer_all(model: &PoseModel, set: &EvalSet, seen: fn(usize) -> bool) -> Result<Outcome> {
+/// Every source pose of `set` on its target, through α when `refinement` is given.
+fn transfer_all(
+    model: &PoseModel,
+    set: &EvalSet,
+    seen: fn(usize) -> bool,
+    refinement: Option<&Refinement>,
+) -> Result<Outcome> {
     let t = &set.targets()[0];
     let counter = FlipCounter::new(t.target().prepared().mesh());
     let mut out = Outcome {
@@ -114,7 +122,12 @@ fn transfer_all(model: &PoseModel, set: &EvalSet, seen: fn(usize) -> bool) -> Re
         transfers: Vec::new(),
     };
     for (i, pose) in set.source_poses().iter().enumerate() {
-        let result = model.decode(&model.extract_prepared(pose)?, t.target())?;
+        let latent = model.extract_prepared(pose)?;
+        let latent = match refinement {
+            Some(r) => model.refine(&latent, r)?,
+            None => latent,
+        };
+        let result = model.decode(&latent, t.target())?;
         let reference = &t.references()[i];
         let (group, flips) = if seen(i) {
             (&mut out.seen, &mut out.flips[0])
@@ -147,8 +160,9 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| workspace_root().join("target/eval-animals"));
     let mut report = String::from(
-        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (per pose) |\n| --- | --- | --- | --- | --- | --- | --- |\n",
     );
+    let mut fit_times = String::from("\n");
     let all = pairs(&paths)?;
     if let Some(unknown) = args
         .pairs
@@ -187,23 +201,7 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             std::slice::from_ref(&pair.target),
             None,
         )?;
-        let outcome = transfer_all(&model, &set, pair.seen)?;
-        for (what, [tr, floor], flips) in [
-            ("held-out", &outcome.held_out, &outcome.flips[1]),
-            ("training", &outcome.seen, &outcome.flips[0]),
-        ] {
-            let _ = writeln!(
-                report,
-                "| {} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % |",
-                pair.name,
-                tr.count,
-                tr.pmd * 1e3,
-                floor.pmd * 1e3,
-                tr.mean_distance * 1e2,
-                tr.max_distance * 1e2,
-                flips.total.inverted_fraction() * 100.0
-            );
-        }
+        let outcome = transfer_all(&model, &set, pair.seen, None)?;
         println!(
             "{}: trained {:.0} s, {} transfers in {:.0} s",
             pair.name,
@@ -211,25 +209,90 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             outcome.transfers.len(),
             t.elapsed().as_secs_f64()
         );
-        picture(&set, &outcome, pair.seen, &dir.join("held-out.png"))?;
+        let refined = match args.run.refine.fit_options(&model) {
+            Some(options) => {
+                let (refinement, seconds) = fit_or_reuse(
+                    &model,
+                    &summary.model_dir,
+                    data.train.poses(),
+                    set.targets()[0].target(),
+                    options,
+                    args.run.quiet,
+                )?;
+                let _ = writeln!(
+                    fit_times,
+                    "{}: α {} steps, batch {}, lr {:e}, λ {}/{}/{}: {}",
+                    pair.name,
+                    options.steps,
+                    options.batch,
+                    options.lr,
+                    options.loss.lap,
+                    options.loss.edge,
+                    options.loss.reg,
+                    seconds.map_or("reused".into(), |s| format!("fitted in {s:.0} s"))
+                );
+                Some(transfer_all(&model, &set, pair.seen, Some(&refinement))?)
+            }
+            None => None,
+        };
+        for (method, o) in [("", Some(&outcome)), (" + α", refined.as_ref())] {
+            let Some(o) = o else { continue };
+            for (what, [tr, floor], flips) in [
+                ("held-out", &o.held_out, &o.flips[1]),
+                ("training", &o.seen, &o.flips[0]),
+            ] {
+                let _ = writeln!(
+                    report,
+                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({:.1}) |",
+                    pair.name,
+                    tr.count,
+                    tr.pmd * 1e3,
+                    floor.pmd * 1e3,
+                    tr.mean_distance * 1e2,
+                    tr.max_distance * 1e2,
+                    flips.total.inverted_fraction() * 100.0,
+                    flips.total.inverted as f64 / tr.count as f64
+                );
+            }
+        }
+        picture(
+            &set,
+            &outcome,
+            refined.as_ref(),
+            pair.seen,
+            &dir.join("held-out.png"),
+        )?;
         if pair.animate {
-            animation(&set, &outcome, &pair.target, &dir)?;
+            animation(
+                &set,
+                refined.as_ref().unwrap_or(&outcome),
+                &pair.target,
+                &dir,
+            )?;
         }
     }
+    report.push_str(&fit_times);
     std::fs::create_dir_all(&out)?;
     std::fs::write(out.join("report.md"), &report)?;
     println!("{report}\nreport: {}", out.join("report.md").display());
     Ok(())
 }
 
-/// Up to four held-out poses: source, reference, transfer, side view.
-fn picture(set: &EvalSet, outcome: &Outcome, seen: fn(usize) -> bool, path: &Path) -> Result<()> {
+/// Up to four held-out poses: source, reference, transfer and, when there is one, the transfer
+/// through α.
+fn picture(
+    set: &EvalSet,
+    outcome: &Outcome,
+    refined: Option<&Outcome>,
+    seen: fn(usize) -> bool,
+    path: &Path,
+) -> Result<()> {
     let t = &set.targets()[0];
     let rows: Vec<Row> = (0..set.source_poses().len())
         .filter(|&i| !seen(i))
         .take(4)
         .map(|i| {
-            vec![
+            let mut row = vec![
                 (
                     set.source_poses()[i].clone(),
                     format!("source {i}"),
@@ -245,7 +308,15 @@ fn picture(set: &EvalSet, outcome: &Outcome, seen: fn(usize) -> bool, path: &Pat
                     "transfer".into(),
                     [235, 160, 90],
                 ),
-            ]
+            ];
+            if let Some(r) = refined {
+                row.push((
+                    r.transfers[i].clone(),
+                    "transfer + α".into(),
+                    [235, 130, 170],
+                ));
+            }
+            row
         })
         .collect();
     write_rows(&rows, View::Left, path)?;

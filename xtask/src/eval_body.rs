@@ -9,15 +9,17 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_data::PoseSet;
-use npr_eval::ErrorSummary;
+use npr_eval::{ErrorSummary, FlipCounts, FlipSummary};
 use npr_nets::SamplingFrame;
 use npr_pipeline::{
     EvalReport, EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
 };
+use npr_refine::FitOptions;
 use npr_render::View;
 use serde::{Deserialize, Serialize};
 
 use crate::pictures::{Row, write_rows};
+use crate::refine::fit_or_reuse;
 use crate::workspace_root;
 
 /// Options of `cargo xtask eval-body`.
@@ -33,6 +35,10 @@ pub struct EvalBodyArgs {
     /// Test poses evaluated per identity (the first N of the 300; 0: all).
     #[arg(long, default_value_t = 30)]
     test_poses: usize,
+    /// Identities (indices into the benchmark's 40) that get an α fitted and a refined row,
+    /// comma-separated (default: all).
+    #[arg(long, value_delimiter = ',')]
+    refine_identities: Vec<usize>,
     #[command(flatten)]
     run: EvalRunArgs,
 }
@@ -59,6 +65,8 @@ pub struct EvalRunArgs {
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
+    #[command(flatten)]
+    pub refine: crate::refine::RefineArgs,
 }
 
 impl EvalRunArgs {
@@ -92,13 +100,18 @@ struct IdentityEntry {
     spread: f64,
 }
 
-/// One identity's errors, per method.
+/// One identity's errors and inverted faces, per method.
 #[derive(Serialize)]
 struct IdentityRow {
     name: String,
     spread: f64,
     jacobian: ErrorSummary,
+    jacobian_flips: FlipSummary,
+    /// The Jacobian variant through the identity's α, and the seconds its fit took (`None`:
+    /// reused from an earlier run), for the identities refined.
+    refined: Option<(ErrorSummary, FlipSummary, Option<f64>)>,
     vertex: ErrorSummary,
+    vertex_flips: FlipSummary,
     no_transfer: ErrorSummary,
 }
 
@@ -112,6 +125,8 @@ struct Results {
     train_seconds: [f64; 2],
     eval_seconds: [f64; 2],
     identities: Vec<IdentityRow>,
+    /// The fit of every α (`None`: no refinement).
+    refine: Option<FitOptions>,
 }
 
 pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
@@ -175,9 +190,18 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             .collect::<npr_data::Result<_>>()?,
         out_of_distribution: None,
     };
+    if let Some(&bad) = args.refine_identities.iter().find(|&&i| i >= targets.len()) {
+        bail!(
+            "--refine-identities {bad}: the benchmark has {} identities (0 to {})",
+            targets.len(),
+            targets.len() - 1
+        );
+    }
     let mut models = Vec::new();
     let (mut train_seconds, mut eval_seconds) = ([0.0; 2], [0.0; 2]);
     let mut reports: Vec<EvalReport> = Vec::new();
+    let mut refined: Option<(EvalReport, Vec<Option<f64>>)> = None;
+    let mut fit_options = None;
     for (k, variant) in Variant::ALL.into_iter().enumerate() {
         let options = args.run.train_options(variant, args.steps);
         let dir = out.join(variant.name());
@@ -212,6 +236,36 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             eval_seconds[k]
         );
         reports.push(report);
+        if variant == Variant::Jacobian
+            && let Some(options) = args.run.refine.fit_options(&model)
+        {
+            fit_options = Some(options);
+            let mut fitted = Vec::new();
+            let mut seconds = Vec::new();
+            for (i, t) in set.targets().iter().enumerate() {
+                let chosen =
+                    args.refine_identities.is_empty() || args.refine_identities.contains(&i);
+                if chosen {
+                    let (alpha, s) = fit_or_reuse(
+                        &model,
+                        &summary.model_dir,
+                        data.train.poses(),
+                        t.target(),
+                        options,
+                        args.run.quiet,
+                    )?;
+                    fitted.push(Some(alpha));
+                    seconds.push(s);
+                } else {
+                    fitted.push(None);
+                    seconds.push(None);
+                }
+            }
+            let refs: Vec<_> = fitted.iter().map(Option::as_ref).collect();
+            let report = set.evaluate_refined(&model, &refs, || {})?;
+            println!("Jacobian + α: transfer {}", report.transfer());
+            refined = Some((report, seconds));
+        }
         models.push((model, set));
     }
     let identities: Vec<IdentityRow> = index
@@ -222,7 +276,15 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             name: reports[0].targets[i].name.clone(),
             spread: e.spread,
             jacobian: reports[0].targets[i].transfer,
+            jacobian_flips: reports[0].targets[i].flips.clone(),
+            refined: refined.as_ref().and_then(|(report, seconds)| {
+                let chosen =
+                    args.refine_identities.is_empty() || args.refine_identities.contains(&i);
+                let t = &report.targets[i];
+                chosen.then(|| (t.transfer, t.flips.clone(), seconds[i]))
+            }),
             vertex: reports[1].targets[i].transfer,
+            vertex_flips: reports[1].targets[i].flips.clone(),
             no_transfer: reports[0].targets[i].no_transfer,
         })
         .collect();
@@ -235,6 +297,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
         train_seconds,
         eval_seconds,
         identities,
+        refine: fit_options,
     };
     std::fs::create_dir_all(&out)?;
     let json = out.join("results.json");
@@ -254,40 +317,72 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     Ok(())
 }
 
-/// The markdown table: PMD and distances per method, over close, wide and all identities.
+/// The markdown table: PMD, distances and inverted faces per method, over close, wide and all
+/// identities; with refinement, the Jacobian variant with and without α over the refined ones.
 fn table(r: &Results) -> String {
     type Keep = fn(&IdentityRow) -> bool;
     let groups: [Keep; 3] = [|i| i.spread < 0.1, |i| i.spread >= 0.1, |_| true];
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| method | PMD ×10⁻³ close | PMD ×10⁻³ wide | PMD ×10⁻³ all | mean dist ×10⁻² all | max dist ×10⁻² all |\n| --- | --- | --- | --- | --- | --- |"
+        "| method | identities | PMD ×10⁻³ close | PMD ×10⁻³ wide | PMD ×10⁻³ all | mean dist ×10⁻² all | max dist ×10⁻² all | inverted faces per pose |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
     );
-    type Pick = fn(&IdentityRow) -> &ErrorSummary;
-    let methods: [(&str, Pick); 3] = [
-        ("Jacobian (ours, small)", |i| &i.jacobian),
-        ("vertex (Sec. 3.2, small)", |i| &i.vertex),
-        ("no transfer (target at rest)", |i| &i.no_transfer),
+    type Pick = fn(&IdentityRow) -> Option<(&ErrorSummary, &FlipSummary)>;
+    let mut methods: Vec<(&str, bool, Pick)> = vec![
+        ("Jacobian (ours, small)", false, |i| {
+            Some((&i.jacobian, &i.jacobian_flips))
+        }),
+        ("vertex (Sec. 3.2, small)", false, |i| {
+            Some((&i.vertex, &i.vertex_flips))
+        }),
+        ("no transfer (target at rest)", false, |i| {
+            Some((&i.no_transfer, &NO_FLIPS))
+        }),
     ];
-    for (name, pick) in methods {
-        let sums: Vec<ErrorSummary> = groups
+    if r.identities.iter().any(|i| i.refined.is_some()) {
+        methods.push(("Jacobian (ours, small)", true, |i| {
+            i.refined.as_ref().map(|_| (&i.jacobian, &i.jacobian_flips))
+        }));
+        methods.push(("Jacobian + α (Sec. 3.4)", true, |i| {
+            i.refined.as_ref().map(|(e, f, _)| (e, f))
+        }));
+    }
+    for (name, subset, pick) in methods {
+        let mut counts = [0usize; 2];
+        let sums: Vec<(ErrorSummary, FlipSummary)> = groups
             .iter()
-            .map(|keep| {
-                let mut sum = ErrorSummary::default();
-                for row in r.identities.iter().filter(|i| keep(i)) {
-                    sum.merge(pick(row));
+            .enumerate()
+            .map(|(g, keep)| {
+                let mut sum = (ErrorSummary::default(), FlipSummary::default());
+                for (e, f) in r.identities.iter().filter(|i| keep(i)).filter_map(pick) {
+                    sum.0.merge(e);
+                    sum.1.merge(f);
+                    if g < 2 {
+                        counts[g] += 1;
+                    }
                 }
                 sum
             })
             .collect();
+        let who = if subset {
+            format!("{} close + {} wide refined", counts[0], counts[1])
+        } else {
+            format!("{} close + {} wide", counts[0], counts[1])
+        };
+        let (all, flips) = &sums[2];
+        let per_pose = if flips.meshes == 0 {
+            "–".to_owned()
+        } else {
+            format!("{:.2}", flips.total.inverted as f64 / flips.meshes as f64)
+        };
         let _ = writeln!(
             s,
-            "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
-            sums[0].pmd * 1e3,
-            sums[1].pmd * 1e3,
-            sums[2].pmd * 1e3,
-            sums[2].mean_distance * 1e2,
-            sums[2].max_distance * 1e2
+            "| {name} | {who} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {per_pose} |",
+            sums[0].0.pmd * 1e3,
+            sums[1].0.pmd * 1e3,
+            all.pmd * 1e3,
+            all.mean_distance * 1e2,
+            all.max_distance * 1e2
         );
     }
     let close = r.identities.iter().filter(|i| i.spread < 0.1).count();
@@ -306,8 +401,41 @@ fn table(r: &Results) -> String {
         r.eval_seconds[0],
         r.eval_seconds[1]
     );
+    if let Some(o) = &r.refine {
+        let fits: Vec<f64> = r
+            .identities
+            .iter()
+            .filter_map(|i| i.refined.as_ref().and_then(|(_, _, s)| *s))
+            .collect();
+        let timing = if fits.is_empty() {
+            "reused from an earlier run".to_owned()
+        } else {
+            format!(
+                "{} fitted here, {:.0} s each on average",
+                fits.len(),
+                fits.iter().sum::<f64>() / fits.len() as f64
+            )
+        };
+        let _ = writeln!(
+            s,
+            "α: {} steps of batch {} at lr {:e}, λ_lap {} λ_edge {} λ_reg {}; {timing}.",
+            o.steps, o.batch, o.lr, o.loss.lap, o.loss.edge, o.loss.reg
+        );
+    }
     s
 }
+
+/// No inverted faces: the target template at rest.
+static NO_FLIPS: FlipSummary = FlipSummary {
+    meshes: 0,
+    total: FlipCounts {
+        faces: 0,
+        inverted: 0,
+        against_rigid: 0,
+        undetermined: 0,
+    },
+    worst: None,
+};
 
 /// Rows = four identities; per test pose: source, reference, Jacobian, vertex.
 fn picture(models: &[(PoseModel, EvalSet)], path: &Path) -> Result<()> {

@@ -11,6 +11,7 @@ use npr_geom::{CleanOptions, clean};
 mod eval_animals;
 mod eval_body;
 mod pictures;
+mod refine;
 mod train;
 
 /// npr's project tasks.

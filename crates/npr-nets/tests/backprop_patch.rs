@@ -125,3 +125,34 @@ fn network_gradients_match_finite_differences() {
         );
     }
 }
+
+/// Tensors that depend on no variable (data, detached weights) get no gradient, and the
+/// variables' gradients are what they were: `y = Σ (x W) ⊙ c / d` with `x`, `c`, `d` data and
+/// `W` a variable, against the closed form `∂y/∂W = xᵀ (c / d)`.
+#[test]
+fn constants_get_no_gradient() {
+    let dev = Device::Cpu;
+    let x = Tensor::new(&[[1.0, 2.0], [-1.0, 0.5], [3.0, -2.0]], &dev).unwrap();
+    let w = Var::from_tensor(&Tensor::new(&[[0.5, -1.0, 2.0], [1.5, 0.25, -0.75]], &dev).unwrap())
+        .unwrap();
+    let c = Tensor::new(&[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]], &dev).unwrap();
+    let d = Tensor::new(&[[2.0, 4.0, 8.0], [2.0, 4.0, 8.0], [2.0, 4.0, 8.0]], &dev).unwrap();
+    let frozen = w.as_tensor().detach();
+    let y = ((x.matmul(w.as_tensor()).unwrap() * &c).unwrap() / &d)
+        .unwrap()
+        .sum_all()
+        .unwrap();
+    // A branch through the detached copy contributes nothing to W and stores nothing.
+    let y = (y
+        + (x.matmul(&frozen).unwrap() * &c)
+            .unwrap()
+            .sum_all()
+            .unwrap())
+    .unwrap();
+    let g = y.backward().unwrap();
+    for constant in [&x, &c, &d, &frozen] {
+        assert!(g.get(constant).is_none(), "a gradient for data");
+    }
+    let expected = x.t().unwrap().matmul(&(&c / &d).unwrap()).unwrap();
+    assert_eq!(values(g.get(&w).unwrap()), values(&expected));
+}

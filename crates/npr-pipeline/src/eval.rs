@@ -3,6 +3,7 @@
 use npr_data::PoseSet;
 use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
 use npr_geom::TriMesh;
+use npr_refine::Refinement;
 use serde::{Deserialize, Serialize};
 
 use crate::{PipelineError, PoseModel, PreparedMesh, Result, TargetTemplate};
@@ -104,7 +105,34 @@ impl EvalSet {
 
     /// Transfers every source pose to every target (and back onto the source) and compares with
     /// the references. `on_pose` is called after each source pose (for progress).
-    pub fn evaluate(&self, model: &PoseModel, mut on_pose: impl FnMut()) -> Result<EvalReport> {
+    pub fn evaluate(&self, model: &PoseModel, on_pose: impl FnMut()) -> Result<EvalReport> {
+        self.evaluate_refined(model, &vec![None; self.targets.len()], on_pose)
+    }
+
+    /// [`EvalSet::evaluate`] with target `t`'s latents refined by `refinements[t]` where it is
+    /// `Some` (Eq. 5, `h(α(Z), M̄^T)`); the reconstruction on the source is never refined.
+    /// Fails unless there is one entry per target and each α was fitted on its target.
+    pub fn evaluate_refined(
+        &self,
+        model: &PoseModel,
+        refinements: &[Option<&Refinement>],
+        mut on_pose: impl FnMut(),
+    ) -> Result<EvalReport> {
+        if refinements.len() != self.targets.len() {
+            return Err(PipelineError::InvalidArgument {
+                name: "refinements",
+                message: format!(
+                    "{} given for {} targets; pass one (or None) per target, in order",
+                    refinements.len(),
+                    self.targets.len()
+                ),
+            });
+        }
+        for (t, r) in self.targets.iter().zip(refinements) {
+            if let Some(r) = r {
+                r.check_target(&t.target.refine_target()?)?;
+            }
+        }
         let mut reconstruction = ErrorSummary::default();
         let mut reconstruction_flips = FlipSummary::default();
         let mut targets: Vec<TargetReport> = self
@@ -122,9 +150,13 @@ impl EvalSet {
             let rebuilt = model.decode(&latent, model.source())?;
             reconstruction.push(&VertexErrors::between(&rebuilt, pose)?);
             reconstruction_flips.push(&self.source_flips.report(&rebuilt)?);
-            for (t, report) in self.targets.iter().zip(&mut targets) {
+            for ((t, report), refinement) in self.targets.iter().zip(&mut targets).zip(refinements)
+            {
                 let reference = &t.references[i];
-                let predicted = model.decode(&latent, &t.target)?;
+                let predicted = match refinement {
+                    Some(r) => model.decode(&model.refine(&latent, r)?, &t.target)?,
+                    None => model.decode(&latent, &t.target)?,
+                };
                 report
                     .transfer
                     .push(&VertexErrors::between(&predicted, reference)?);

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use candle_core::Device;
 use npr_geom::TriMesh;
+use npr_nets::PoseLatent;
 use npr_refine::{Checkpoints, FitOptions, FitProgress, Fitted, RefineTarget, Refinement};
 use serde::{Deserialize, Serialize};
 
@@ -152,12 +153,18 @@ impl PoseModel {
         refinement: &Refinement,
     ) -> Result<TriMesh> {
         refinement.check_target(&target.refine_target()?)?;
-        let latent = self.extract(pose)?;
-        let refined = refinement
-            .refiner()
-            .refine(&latent, self.nets().extractor())?;
+        let refined = self.refine(&self.extract(pose)?, refinement)?;
         let normalized = self.decode(&refined, target)?;
         target.prepared().to_own_frame(&normalized)
+    }
+
+    /// `α(Z)`: `latent` refined by `refinement`, its global code recomputed by this model's g.
+    /// Checking that α belongs to the target it is decoded on is the caller's
+    /// ([`Refinement::check_target`]).
+    pub fn refine(&self, latent: &PoseLatent, refinement: &Refinement) -> Result<PoseLatent> {
+        Ok(refinement
+            .refiner()
+            .refine(latent, self.nets().extractor())?)
     }
 
     /// The fit options of `fit.json` beside a stored α (to report how it was made).
