@@ -5,8 +5,9 @@
 //! consistency check between them, face Jacobians of animated frames, farthest-point keypoints;
 //! with no mesh given it runs on the characters bundled in `assets/`), `render`, PNG images
 //! of meshes and animation clips from several views, `transfer`, poses and motion
-//! sequences of a trained model's source identity moved onto new target templates, and
-//! `refine`, the per-identity refinement α of a model fitted for target templates.
+//! sequences of a trained model's source identity moved onto new target templates,
+//! `refine`, the per-identity refinement α of a model fitted for target templates, and
+//! `train-diffusion` / `generate`, new poses sampled from a per-identity diffusion model.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -14,9 +15,11 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+mod generate;
 mod refine;
 mod render;
 mod report;
+mod train_diffusion;
 mod transfer;
 
 /// Neural pose representation: learn, transfer and generate poses of 3D meshes.
@@ -44,6 +47,12 @@ enum Command {
     /// g and h frozen, from the source's training poses; stored in the model folder's
     /// `refined/<target>/` and used by `npr transfer --refine`.
     Refine(refine::RefineArgs),
+    /// Train the cascaded diffusion model (paper Sec. 3.5) of a model's source identity on the
+    /// latents of its training poses; stored in the model folder's `diffusion/`.
+    TrainDiffusion(train_diffusion::TrainDiffusionArgs),
+    /// Generate new poses with a model's diffusion model and put them on target templates: OBJ
+    /// files, a PNG grid and optionally a GLB per target.
+    Generate(generate::GenerateArgs),
 }
 
 /// mimalloc reuses the buffers candle allocates for every op's output instead of mapping fresh
@@ -58,6 +67,8 @@ fn main() -> Result<()> {
         Command::Render(args) => render::run(&args),
         Command::Transfer(args) => transfer::run(&args),
         Command::Refine(args) => refine::run(&args),
+        Command::TrainDiffusion(args) => train_diffusion::run(&args),
+        Command::Generate(args) => generate::run(&args),
     }
 }
 

@@ -226,7 +226,12 @@ fn render_rows(
 }
 
 /// Every `step`-th mesh as a captioned panel.
-fn panel_row<'a>(meshes: &'a [TriMesh], step: usize, color: [u8; 3], what: &str) -> Vec<Panel<'a>> {
+pub(crate) fn panel_row<'a>(
+    meshes: &'a [TriMesh],
+    step: usize,
+    color: [u8; 3],
+    what: &str,
+) -> Vec<Panel<'a>> {
     meshes
         .iter()
         .enumerate()

@@ -27,6 +27,9 @@ pub enum PipelineError {
     /// A refinement problem (options, a stored α fitted on another target, its checkpoint).
     #[error(transparent)]
     Refine(#[from] npr_refine::RefineError),
+    /// A diffusion-model problem (training latents, options, a stored model or checkpoint).
+    #[error(transparent)]
+    Diffusion(#[from] npr_diffusion::DiffusionError),
     /// Two meshes could not be compared.
     #[error(transparent)]
     Eval(#[from] npr_eval::EvalError),

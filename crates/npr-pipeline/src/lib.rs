@@ -16,9 +16,13 @@
 //!   stores it in the model folder under [`REFINED_DIR`]`/<target>/`;
 //!   [`PoseModel::load_refinement`] and [`PoseModel::transfer_refined`] use it, refusing an α
 //!   fitted on another mesh.
+//! - Generation (npr-diffusion, Sec. 3.5): [`PoseModel::train_diffusion`] trains the cascaded
+//!   diffusion model on the training poses' latents (cached) into [`DIFFUSION_DIR`];
+//!   [`PoseModel::generate`] samples latents that [`PoseModel::decode`] puts on any target.
 
 mod error;
 mod eval;
+mod generate;
 mod inputs;
 mod model;
 mod prepared;
@@ -29,6 +33,7 @@ mod variant;
 
 pub use error::{PipelineError, Result};
 pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
+pub use generate::DIFFUSION_DIR;
 pub use inputs::{PoseSetSource, input_stem, open_template};
 pub use model::{MODEL_FORMAT, PoseModel, measured_config};
 pub use npr_nets::{Adam, AdamConfig, recover_dir, write_dir_atomically};

@@ -1,0 +1,130 @@
+//! `npr train-diffusion`: trains the cascaded diffusion model of a model's source identity on
+//! its training poses.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use candle_core::Device;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use npr_diffusion::{DiffusionConfig, TrainOptions};
+use npr_pipeline::{PoseModel, PoseSetSource};
+
+use crate::transfer::model_folder;
+
+/// Options of `npr train-diffusion`.
+#[derive(Args, Debug)]
+pub struct TrainDiffusionArgs {
+    /// A model folder written by `cargo xtask train-identity` (its `model/` subfolder, or the
+    /// training output folder that contains it). The diffusion model goes to its `diffusion/`.
+    #[arg(long, short)]
+    model: PathBuf,
+    /// The source identity's training poses, whose latents the model learns: a .poseset(.gz)
+    /// cache, a folder of OBJ files (with `template.obj`) or a glTF/GLB with animation clips.
+    /// Default: the embedded body's training poses (assets/body/train.poseset.gz).
+    #[arg(long, short)]
+    poses: Option<PathBuf>,
+    /// Sizes: `small` (width 128, 4 blocks; trains on a CPU) or `paper` (SALAD's width 512,
+    /// 6 blocks, 4 heads).
+    #[arg(long, default_value = "small")]
+    config: String,
+    /// Optimizer steps (default: 3000).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Latents per step (default: 32).
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Adam's learning rate at the start (default: the paper's 1e-3), decaying by a half cosine
+    /// to 1e-5.
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Seed of the initialization, batches, timesteps and noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Start over instead of resuming an interrupted run.
+    #[arg(long)]
+    fresh: bool,
+}
+
+/// Trains and stores the diffusion model.
+pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
+    let model_dir = model_folder(&args.model)?;
+    let model = PoseModel::load(&model_dir, &Device::Cpu)
+        .with_context(|| format!("loading the model in {}", model_dir.display()))?;
+    let poses_path = args
+        .poses
+        .clone()
+        .unwrap_or_else(|| crate::assets_dir().join("body/train.poseset.gz"));
+    let poses = PoseSetSource::default()
+        .open(&poses_path)
+        .with_context(|| format!("reading the training poses {}", poses_path.display()))?;
+    let config = match args.config.as_str() {
+        "small" => DiffusionConfig::small(),
+        "paper" => DiffusionConfig::paper(),
+        other => anyhow::bail!("--config {other}: use small or paper"),
+    };
+    let defaults = TrainOptions::small();
+    let options = TrainOptions {
+        config,
+        steps: args.steps.unwrap_or(defaults.steps),
+        batch: args.batch.unwrap_or(defaults.batch),
+        lr: args.lr.unwrap_or(defaults.lr),
+        seed: args.seed,
+        ..defaults
+    };
+    println!(
+        "model {} ({} variant), {} training poses from {}, {} steps of batch {} at lr {:e}",
+        model_dir.display(),
+        model.variant(),
+        poses.len(),
+        poses_path.display(),
+        options.steps,
+        options.batch,
+        options.lr
+    );
+    let t = Instant::now();
+    let bar = ProgressBar::new(options.steps);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({per_sec}, eta {eta}) {msg}",
+        )
+        .expect("valid template"),
+    );
+    let trained = model
+        .train_diffusion(&model_dir, poses.poses(), options, args.fresh, |l| {
+            bar.set_position(l.step);
+            bar.set_message(format!(
+                "keypoints {:.4} features {:.4}",
+                l.keypoints, l.features
+            ));
+        })
+        .context("training the diffusion model")?;
+    bar.finish_and_clear();
+    let window = |from: usize, to: usize| {
+        let lines = &trained.log[from.min(to)..to];
+        let n = lines.len().max(1) as f32;
+        (
+            lines.iter().map(|l| l.keypoints).sum::<f32>() / n,
+            lines.iter().map(|l| l.features).sum::<f32>() / n,
+        )
+    };
+    let n = trained.log.len();
+    let (first, last) = (window(0, n.min(100)), window(n.saturating_sub(100), n));
+    println!(
+        "done in {:.0} s{}: mean loss of the first / last 100 steps: keypoints {:.4} -> {:.4}, \
+         features {:.4} -> {:.4}; model in {}",
+        t.elapsed().as_secs_f64(),
+        if trained.resumed_from > 0 {
+            format!(" (resumed at step {})", trained.resumed_from)
+        } else {
+            String::new()
+        },
+        first.0,
+        last.0,
+        first.1,
+        last.1,
+        PoseModel::diffusion_dir(&model_dir).display()
+    );
+    Ok(())
+}
