@@ -25,14 +25,14 @@ pub struct TrainDiffusionArgs {
     /// Default: the embedded body's training poses (assets/body/train.poseset.gz).
     #[arg(long, short)]
     poses: Option<PathBuf>,
-    /// Sizes: `small` (width 128, 4 blocks; trains on a CPU) or `paper` (SALAD's width 512,
+    /// Sizes: `small` (width 64, 3 blocks; trains on a CPU) or `paper` (SALAD's width 512,
     /// 6 blocks, 4 heads).
     #[arg(long, default_value = "small")]
     config: String,
     /// Optimizer steps (default: 3000).
     #[arg(long)]
     steps: Option<u64>,
-    /// Latents per step (default: 32).
+    /// Latents per step (default: 16).
     #[arg(long)]
     batch: Option<usize>,
     /// Adam's learning rate at the start (default: the paper's 1e-3), decaying by a half cosine

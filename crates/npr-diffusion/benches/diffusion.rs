@@ -1,6 +1,6 @@
 //! The hot paths of the diffusion model at the CPU default sizes (K = 100 keypoints, D = 64,
 //! [`DiffusionConfig::small`]): one training step (both denoisers forward and backward, Adam)
-//! at batch 32, and one reverse step of sampling (one network evaluation) for 64 samples.
+//! at batch 16, and one reverse step of sampling (one network evaluation) for 64 samples.
 
 use candle_core::{Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -37,7 +37,7 @@ fn train_step(c: &mut Criterion) {
         ..TrainOptions::small()
     };
     let mut trainer = Trainer::new(&latents(16), options, None).unwrap();
-    c.bench_function("train step (K 100, D 64, batch 32, both stages)", |b| {
+    c.bench_function("train step (K 100, D 64, batch 16, both stages)", |b| {
         b.iter(|| trainer.train_step().unwrap())
     });
 }

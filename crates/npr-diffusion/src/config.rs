@@ -64,13 +64,13 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
-    /// The CPU default: [`DiffusionConfig::small`], 3000 steps of 32 latents, Adam at the
+    /// The CPU default: [`DiffusionConfig::small`], 3000 steps of 16 latents, Adam at the
     /// paper's 1e-3 decaying to 1e-5.
     pub fn small() -> Self {
         Self {
             config: DiffusionConfig::small(),
             steps: 3000,
-            batch: 32,
+            batch: 16,
             lr: 1e-3,
             lr_final: 1e-5,
             adam: AdamConfig::default(),
@@ -90,7 +90,7 @@ impl TrainOptions {
         if self.batch == 0 {
             return Err(DiffusionError::option(
                 "batch",
-                "0: use at least 1 (32 is the default)",
+                "0: use at least 1 (16 is the default)",
             ));
         }
         if !(self.lr > 0.0

@@ -35,14 +35,16 @@ impl DenoiserConfig {
         }
     }
 
-    /// A size that trains on a 2-core CPU in minutes: width 128, 4 blocks, 4 heads, MLP 256.
+    /// A size that trains on a 2-core CPU in minutes: width 64, 3 blocks, 4 heads, MLP 128
+    /// (width 128 with 4 blocks took over 2 s per step of 32 latents of K = 100 on the shared
+    /// 2-core machine).
     pub fn small() -> Self {
         Self {
-            width: 128,
-            depth: 4,
+            width: 64,
+            depth: 3,
             heads: 4,
-            mlp_hidden: 256,
-            time_features: 64,
+            mlp_hidden: 128,
+            time_features: 32,
         }
     }
 

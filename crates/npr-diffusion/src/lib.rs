@@ -21,11 +21,11 @@
 //!   sampling of complete [`npr_nets::PoseLatent`]s (the global code recomputed by g).
 //!
 //! Choices the paper leaves open, decided here: standardization per channel over all
-//! keypoints of all training latents; denoisers of width 128, 4 blocks, 4 heads on the CPU
+//! keypoints of all training latents; denoisers of width 64, 3 blocks, 4 heads on the CPU
 //! ([`DiffusionConfig::small`]) and SALAD's 512 / 6 / 4 ([`DiffusionConfig::paper`]);
 //! sinusoidal timestep features through an MLP, injected by adaptive LayerNorm instead of
 //! SALAD's gated linear layers; both stages trained together, stage 2 on the clean keypoints;
-//! batch 32 with a cosine learning-rate decay from the paper's 1e-3 ([`TrainOptions::small`]).
+//! batch 16 with a cosine learning-rate decay from the paper's 1e-3 ([`TrainOptions::small`]).
 //!
 //! Networks run in f32; the schedule's coefficients are computed in f64.
 

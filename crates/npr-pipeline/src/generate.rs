@@ -67,9 +67,17 @@ impl PoseModel {
         if let Some(cached) = read_latents(&dir, &fingerprint, &device)? {
             return Ok(cached);
         }
+        // Cut from g's graph: kept, the graphs of every pose's forward pass would stay alive.
         let latents = poses
             .iter()
-            .map(|p| self.extract(p))
+            .map(|p| {
+                let l = self.extract(p)?;
+                let anchors = l.separate_anchors().map(Tensor::detach);
+                let d = l.features().dim(1)?;
+                let (z, h, g) = (l.keypoints(), l.features(), l.global());
+                Ok(PoseLatent::new(z.detach(), h.detach(), g.detach(), d)?
+                    .with_anchors_of(anchors.as_ref())?)
+            })
             .collect::<Result<Vec<_>>>()?;
         std::fs::create_dir_all(&dir).map_err(PipelineError::io(&dir))?;
         write_latents(&dir, &latents, &fingerprint)?;
