@@ -217,6 +217,7 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
                     data.train.poses(),
                     set.targets()[0].target(),
                     options,
+                    args.run.fresh,
                     args.run.quiet,
                 )?;
                 let _ = writeln!(

@@ -14,7 +14,7 @@ use npr_nets::SamplingFrame;
 use npr_pipeline::{
     EvalReport, EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
 };
-use npr_refine::FitOptions;
+use npr_refine::{FitOptions, Refinement};
 use npr_render::View;
 use serde::{Deserialize, Serialize};
 
@@ -39,6 +39,9 @@ pub struct EvalBodyArgs {
     /// comma-separated (default: all).
     #[arg(long, value_delimiter = ',')]
     refine_identities: Vec<usize>,
+    /// Train and evaluate the Jacobian variant only (no vertex rows).
+    #[arg(long)]
+    jacobian_only: bool,
     #[command(flatten)]
     run: EvalRunArgs,
 }
@@ -110,8 +113,8 @@ struct IdentityRow {
     /// The Jacobian variant through the identity's α, and the seconds its fit took (`None`:
     /// reused from an earlier run), for the identities refined.
     refined: Option<(ErrorSummary, FlipSummary, Option<f64>)>,
-    vertex: ErrorSummary,
-    vertex_flips: FlipSummary,
+    /// The vertex variant's (`None` with `--jacobian-only`).
+    vertex: Option<(ErrorSummary, FlipSummary)>,
     no_transfer: ErrorSummary,
 }
 
@@ -202,7 +205,13 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     let mut reports: Vec<EvalReport> = Vec::new();
     let mut refined: Option<(EvalReport, Vec<Option<f64>>)> = None;
     let mut fit_options = None;
-    for (k, variant) in Variant::ALL.into_iter().enumerate() {
+    let variants: &[Variant] = if args.jacobian_only {
+        &[Variant::Jacobian]
+    } else {
+        &Variant::ALL
+    };
+    let mut alphas: Vec<Option<Refinement>> = Vec::new();
+    for (k, &variant) in variants.iter().enumerate() {
         let options = args.run.train_options(variant, args.steps);
         let dir = out.join(variant.name());
         println!(
@@ -252,6 +261,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
                         data.train.poses(),
                         t.target(),
                         options,
+                        args.run.fresh,
                         args.run.quiet,
                     )?;
                     fitted.push(Some(alpha));
@@ -265,6 +275,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             let report = set.evaluate_refined(&model, &refs, || {})?;
             println!("Jacobian + α: transfer {}", report.transfer());
             refined = Some((report, seconds));
+            alphas = fitted;
         }
         models.push((model, set));
     }
@@ -283,8 +294,9 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
                 let t = &report.targets[i];
                 chosen.then(|| (t.transfer, t.flips.clone(), seconds[i]))
             }),
-            vertex: reports[1].targets[i].transfer,
-            vertex_flips: reports[1].targets[i].flips.clone(),
+            vertex: reports
+                .get(1)
+                .map(|r| (r.targets[i].transfer, r.targets[i].flips.clone())),
             no_transfer: reports[0].targets[i].no_transfer,
         })
         .collect();
@@ -306,7 +318,8 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     let table = table(&results);
     std::fs::write(&md, &table)?;
     let grid = out.join("grid.png");
-    picture(&models, &grid)?;
+    let spreads: Vec<f64> = index.test_identities.iter().map(|e| e.spread).collect();
+    picture(&models, &alphas, &spreads, &grid)?;
     println!("{table}");
     println!(
         "results: {}\nreport:  {}\ngrid:    {}",
@@ -333,7 +346,7 @@ fn table(r: &Results) -> String {
             Some((&i.jacobian, &i.jacobian_flips))
         }),
         ("vertex (Sec. 3.2, small)", false, |i| {
-            Some((&i.vertex, &i.vertex_flips))
+            i.vertex.as_ref().map(|(e, f)| (e, f))
         }),
         ("no transfer (target at rest)", false, |i| {
             Some((&i.no_transfer, &NO_FLIPS))
@@ -437,36 +450,56 @@ static NO_FLIPS: FlipSummary = FlipSummary {
     worst: None,
 };
 
-/// Rows = four identities; per test pose: source, reference, Jacobian, vertex.
-fn picture(models: &[(PoseModel, EvalSet)], path: &Path) -> Result<()> {
+/// Rows = two close and two wide identities (refined ones when there are): per test pose,
+/// source, reference, Jacobian, Jacobian + α where the identity has one, vertex where trained.
+fn picture(
+    models: &[(PoseModel, EvalSet)],
+    alphas: &[Option<Refinement>],
+    spreads: &[f64],
+    path: &Path,
+) -> Result<()> {
     let (jac, jac_set) = &models[0];
-    let (vert, vert_set) = &models[1];
     let n = jac_set.targets().len();
-    let rows_of: Vec<usize> = [0usize, 10, 20, 30]
-        .into_iter()
-        .filter(|&i| i < n)
-        .collect();
+    let refined = |i: usize| alphas.get(i).is_some_and(Option::is_some);
+    let pick = |close: bool| -> Vec<usize> {
+        let of_kind = (0..n).filter(|&i| (spreads[i] < 0.1) == close);
+        let preferred: Vec<usize> = of_kind.clone().filter(|&i| refined(i)).take(2).collect();
+        if preferred.is_empty() {
+            of_kind.take(2).collect()
+        } else {
+            preferred
+        }
+    };
+    let rows_of: Vec<usize> = pick(true).into_iter().chain(pick(false)).collect();
     let poses = [0usize, 1];
     let mut meshes: Vec<Row> = Vec::new();
     for &t in &rows_of {
         let mut row = Vec::new();
+        let target = jac_set.targets()[t].target();
         for &p in &poses {
             let source = &jac_set.source_poses()[p];
-            let a = jac.decode(
-                &jac.extract_prepared(source)?,
-                jac_set.targets()[t].target(),
-            )?;
-            let vs = &vert_set.source_poses()[p];
-            let b = vert.decode(&vert.extract_prepared(vs)?, vert_set.targets()[t].target())?;
-            let name = jac_set.targets()[t].target().name().to_owned();
+            let latent = jac.extract_prepared(source)?;
+            let name = target.name().to_owned();
             row.push((source.clone(), format!("source pose {p}"), [150, 170, 200]));
             row.push((
                 jac_set.targets()[t].references()[p].clone(),
                 format!("{name} reference"),
                 [140, 190, 140],
             ));
-            row.push((a, "Jacobian".to_owned(), [235, 160, 90]));
-            row.push((b, "vertex".to_owned(), [220, 120, 120]));
+            row.push((
+                jac.decode(&latent, target)?,
+                "Jacobian".to_owned(),
+                [235, 160, 90],
+            ));
+            if let Some(Some(alpha)) = alphas.get(t) {
+                let refined = jac.decode(&jac.refine(&latent, alpha)?, target)?;
+                row.push((refined, "Jacobian + α".to_owned(), [235, 130, 170]));
+            }
+            if let Some((vert, vert_set)) = models.get(1) {
+                let vs = &vert_set.source_poses()[p];
+                let b = vert.decode(&vert.extract_prepared(vs)?, vert_set.targets()[t].target())?;
+                row.push((b, "vertex".to_owned(), [220, 120, 120]));
+            }
         }
         meshes.push(row);
     }

@@ -9,8 +9,8 @@ use anyhow::{Context, Result};
 use candle_core::Device;
 use clap::Args;
 use npr_geom::TriMesh;
-use npr_pipeline::{PoseModel, TargetTemplate};
-use npr_refine::{FitOptions, Refinement};
+use npr_pipeline::{PipelineError, PoseModel, TargetTemplate};
+use npr_refine::{FitOptions, RefineError, Refinement};
 
 /// How the drivers fit α (defaults: [`FitOptions::for_nets`], the paper's loss weights).
 #[derive(Args, Debug, Clone)]
@@ -57,19 +57,21 @@ impl RefineArgs {
     }
 }
 
-/// α for `target`: the one stored in `model_dir` when it was fitted with `options`, otherwise
-/// a fresh fit on the latents of `poses` (stored there). Returns α and the seconds the fit took
-/// (`None` when reused).
+/// α for `target`: the one stored in `model_dir` when it was fitted with `options` (and not
+/// `fresh`), otherwise a fit on the latents of `poses` (stored there), resuming an interrupted
+/// fit with the same options unless `fresh`. Returns α and the seconds the fit took (`None`
+/// when reused).
 pub fn fit_or_reuse(
     model: &PoseModel,
     model_dir: &Path,
     poses: &[TriMesh],
     target: &TargetTemplate,
     options: FitOptions,
+    fresh: bool,
     quiet: bool,
 ) -> Result<(Refinement, Option<f64>)> {
-    let stored = PoseModel::load_refinement(model_dir, target, &Device::Cpu)?;
-    if let Some(stored) = stored
+    if !fresh
+        && let Some(stored) = PoseModel::load_refinement(model_dir, target, &Device::Cpu)?
         && PoseModel::refinement_options(model_dir, target.name())? == options
     {
         return Ok((stored, None));
@@ -80,11 +82,23 @@ pub fn fit_or_reuse(
     } else {
         indicatif::ProgressBar::new(options.steps)
     };
-    let fitted = model
-        .fit_refinement(model_dir, poses, target, options, true, |p| {
+    let fit = |fresh| {
+        model.fit_refinement(model_dir, poses, target, options, fresh, |p| {
             bar.set_position(p.step)
         })
-        .with_context(|| format!("fitting α for {}", target.name()))?;
+    };
+    let fitted = match fit(fresh) {
+        // A checkpoint of a fit with other options (an earlier run of another sweep point).
+        Err(PipelineError::Refine(RefineError::ResumeMismatch { field, .. })) => {
+            println!(
+                "α for {}: the interrupted fit there had other {field}; starting over",
+                target.name()
+            );
+            fit(true)
+        }
+        other => other,
+    }
+    .with_context(|| format!("fitting α for {}", target.name()))?;
     bar.finish_and_clear();
     let seconds = t.elapsed().as_secs_f64();
     if let (Some(first), Some(last)) = (fitted.log.first(), fitted.log.last()) {

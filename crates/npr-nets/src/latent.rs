@@ -82,6 +82,18 @@ impl PoseLatent {
         Self::new(keypoints, features, global, extractor.config().latent_dim)
     }
 
+    /// The same latent cut from the graph that computed it: data for whatever consumes it,
+    /// so holding it does not keep the extractor's intermediate tensors alive (a latent
+    /// extracted by networks with trainable weights references their whole forward pass).
+    pub fn detach(&self) -> Self {
+        Self {
+            keypoints: self.keypoints.detach(),
+            features: self.features.detach(),
+            global: self.global.detach(),
+            anchors: self.anchors.as_ref().map(Tensor::detach),
+        }
+    }
+
     /// The same keypoints, features and anchors with the global code recomputed by
     /// `extractor`.
     pub fn recompute_global(&self, extractor: &PoseExtractor) -> Result<Self> {
@@ -146,4 +158,40 @@ fn host_points(points: &Tensor) -> Result<Vec<DVec3>> {
         .into_iter()
         .map(|p| DVec3::new(p[0], p[1], p[2]))
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Var};
+
+    use super::*;
+
+    /// A detached latent has the same values and anchors, and no gradient flows through it.
+    #[test]
+    fn detach_keeps_values_and_cuts_the_graph() {
+        let dev = Device::Cpu;
+        let w = Var::new(&[2.0f32], &dev).unwrap();
+        let base = Tensor::new(&[[1.0f32, 2.0, 3.0], [4.0, 5.0, 6.0]], &dev).unwrap();
+        let keypoints = base.broadcast_mul(w.as_tensor()).unwrap();
+        let features = keypoints.clone();
+        let global = Tensor::new(&[0.5f32, 1.0, 1.5], &dev).unwrap();
+        let anchors = (&base + 1.0).unwrap();
+        let latent = PoseLatent::new(keypoints, features, global, 3)
+            .unwrap()
+            .with_anchors(anchors)
+            .unwrap();
+        let detached = latent.detach();
+        for (a, b) in [
+            (latent.keypoints(), detached.keypoints()),
+            (latent.features(), detached.features()),
+            (latent.anchors(), detached.anchors()),
+        ] {
+            assert_eq!(a.to_vec2::<f32>().unwrap(), b.to_vec2::<f32>().unwrap());
+        }
+        assert!(detached.separate_anchors().is_some());
+        assert!(latent.keypoints().track_op());
+        assert!(!detached.keypoints().track_op());
+        let loss = detached.keypoints().sum_all().unwrap();
+        assert!(loss.backward().unwrap().get(w.as_tensor()).is_none());
+    }
 }

@@ -84,9 +84,11 @@ impl PoseModel {
         fresh: bool,
         progress: impl FnMut(&FitProgress),
     ) -> Result<Fitted> {
+        // Detached at once: each latent would otherwise keep g's whole forward pass alive
+        // (g's weights are trainable variables), 24 GB for 300 body poses.
         let latents = poses
             .iter()
-            .map(|p| self.extract(p))
+            .map(|p| Ok(self.extract(p)?.detach()))
             .collect::<Result<Vec<_>>>()?;
         let refine_target = target.refine_target()?;
         let dir = Self::refined_dir(model_dir, target.name());

@@ -150,13 +150,7 @@ impl Fitter {
                     });
                 }
                 // Cut from the graph that made them: the inputs of α are data.
-                Ok(PoseLatent::new(
-                    l.keypoints().detach(),
-                    l.features().detach(),
-                    l.global().detach(),
-                    d,
-                )?
-                .with_anchors_of(l.separate_anchors().map(Tensor::detach).as_ref())?)
+                Ok(l.detach())
             })
             .collect::<Result<Vec<_>>>()?;
         let frozen = FrozenNets::new(nets)?;
