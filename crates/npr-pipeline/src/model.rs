@@ -176,9 +176,28 @@ impl PoseModel {
     }
 
     /// Writes the model folder `dir` atomically (a killed write leaves the old folder intact).
+    ///
+    /// What was made from the model and stored in its folder (the refinements of
+    /// [`crate::REFINED_DIR`], the diffusion model of [`crate::DIFFUSION_DIR`]) is kept when
+    /// the folder already held these same networks (the same weight file, byte for byte: a
+    /// finished training saved again) and dropped otherwise, since it was fitted on other g
+    /// and h.
     pub fn save(&self, dir: &Path) -> Result<()> {
         write_dir_atomically(dir, |tmp| {
             self.nets.save(&tmp.join(NETS_FILE))?;
+            let same_nets = |old: &Path| -> Result<bool> {
+                let new = tmp.join(NETS_FILE);
+                let read = |p: &Path| std::fs::read(p).map_err(PipelineError::io(p));
+                Ok(old.is_file() && read(old)? == read(&new)?)
+            };
+            if same_nets(&dir.join(NETS_FILE))? {
+                for product in [crate::REFINED_DIR, crate::DIFFUSION_DIR] {
+                    let from = dir.join(product);
+                    if from.is_dir() {
+                        copy_dir(&from, &tmp.join(product))?;
+                    }
+                }
+            }
             write_obj(tmp.join(SOURCE_FILE), self.source.prepared().original())?;
             let info = ModelInfo {
                 format: MODEL_FORMAT.into(),
@@ -273,4 +292,19 @@ pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
 pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(PipelineError::io(path))?;
     serde_json::from_str(&text).map_err(PipelineError::json(path))
+}
+
+/// Copies the folder `from` to `to` (created), recursively.
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).map_err(PipelineError::io(to))?;
+    for entry in std::fs::read_dir(from).map_err(PipelineError::io(from))? {
+        let entry = entry.map_err(PipelineError::io(from))?;
+        let (path, dest) = (entry.path(), to.join(entry.file_name()));
+        if path.is_dir() {
+            copy_dir(&path, &dest)?;
+        } else {
+            std::fs::copy(&path, &dest).map_err(PipelineError::io(&path))?;
+        }
+    }
+    Ok(())
 }

@@ -65,3 +65,46 @@ fn bad_inputs_are_refused_with_names() {
     let err = model.extract(&fox).unwrap_err().to_string();
     assert!(err.contains("vert"), "{err}");
 }
+
+/// Saving a model again (a finished training resumed) keeps what was made from it in its
+/// folder; saving other networks there drops it, since it was fitted on the old ones.
+#[test]
+fn saving_keeps_products_of_the_same_networks_only() {
+    let (model, _) = model(Variant::Jacobian);
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("model");
+    model.save(&folder).unwrap();
+    for product in [npr_pipeline::REFINED_DIR, npr_pipeline::DIFFUSION_DIR] {
+        let inner = folder.join(product).join("inner");
+        std::fs::create_dir_all(&inner).unwrap();
+        std::fs::write(inner.join("weights.bin"), b"fitted").unwrap();
+    }
+    model.save(&folder).unwrap();
+    for product in [npr_pipeline::REFINED_DIR, npr_pipeline::DIFFUSION_DIR] {
+        let kept = folder.join(product).join("inner/weights.bin");
+        assert_eq!(
+            std::fs::read(&kept).unwrap(),
+            b"fitted",
+            "{}",
+            kept.display()
+        );
+    }
+    let other = PoseNets::new(
+        Variant::Jacobian.configure(NetsConfig::small()),
+        4,
+        &Device::Cpu,
+    )
+    .unwrap();
+    let body = npr_data::embedded::default_body().unwrap();
+    PoseModel::new(other, body.train.template())
+        .unwrap()
+        .save(&folder)
+        .unwrap();
+    for product in [npr_pipeline::REFINED_DIR, npr_pipeline::DIFFUSION_DIR] {
+        assert!(
+            !folder.join(product).exists(),
+            "{product} kept for other networks"
+        );
+    }
+    PoseModel::load(&folder, &Device::Cpu).unwrap();
+}
