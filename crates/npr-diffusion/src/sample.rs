@@ -11,27 +11,31 @@ use serde::{Deserialize, Serialize};
 use crate::{DiffusionError, LatentDiffusion, Result};
 
 /// How the reverse process runs.
+///
+/// Both samplers predict the clean sample `x̂_0` from the network's `ε̂`
+/// ([`crate::NoiseSchedule::clean_estimate`]) and clamp it to ±[`CLEAN_CLIP`] standardized
+/// units before stepping (the original DDPM code's `clip_denoised`). With the paper's schedule
+/// `√ᾱ_t` is about 3e-6 at `T`, so the network's error reaches `x̂_0` multiplied by up to 3e5.
+/// Measured without the clamp: DDIM put two-mode test samples at 11 standard deviations instead
+/// of 1, and the ancestral step in its `ε̂` form (Eq. 9 plus noise, algebraically the same
+/// posterior mean) drove the 600-step body model's samples to 1.4e5 standard deviations, because
+/// at high noise it grows `x` by `1/√α_t` unless `ε̂` cancels it exactly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Sampler {
-    /// Ancestral DDPM over all `T` steps ([`crate::NoiseSchedule::ddpm_step`]).
+    /// Ancestral DDPM over all `T` steps: `x_{t−1} ~ q(x_{t−1} | x_t, x̂_0)`
+    /// ([`crate::NoiseSchedule::posterior`]).
     Ddpm,
     /// Deterministic DDIM (η = 0) over `steps` evenly spaced timesteps
     /// ([`crate::NoiseSchedule::ddim_step`]): `T / steps` times fewer network evaluations.
-    ///
-    /// The predicted clean sample `x̂_0` is clamped to ±[`DDIM_CLIP`] standardized units before
-    /// it is moved to the earlier step. With the paper's schedule `√ᾱ_t` is about 3e-6 at `T`,
-    /// so `x̂_0 = (x_t − √(1 − ᾱ_t) ε̂)/√ᾱ_t` multiplies the network's error by up to 3e5, and
-    /// unclamped DDIM runs off (measured on the two-mode test set: samples at 11 standard
-    /// deviations instead of 1).
     Ddim {
         /// Timesteps visited, 2 to `T`.
         steps: usize,
     },
 }
 
-/// The bound on DDIM's predicted clean sample, in standardized units (per-channel standard
+/// The bound on the predicted clean sample, in standardized units (per-channel standard
 /// deviations of the training latents).
-pub const DDIM_CLIP: f64 = 5.0;
+pub const CLEAN_CLIP: f64 = 5.0;
 
 /// How to sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -187,20 +191,20 @@ impl LatentDiffusion {
         let mut x = self.gaussian(rngs, k, channels)?;
         for (j, &i) in timesteps.iter().enumerate() {
             let eps = predict(&x, &vec![i; b])?;
+            let (ca, ce) = schedule.clean_estimate(i);
+            let clean = ((&x * ca)? + (&eps * ce)?)?.clamp(-CLEAN_CLIP, CLEAN_CLIP)?;
             let next = match sampler {
                 Sampler::Ddpm => {
-                    let step = schedule.ddpm_step(i);
-                    let mean = ((&x * step.sample)? + (eps * step.noise)?)?;
-                    if step.sigma > 0.0 {
-                        (mean + (self.gaussian(rngs, k, channels)? * step.sigma)?)?
+                    let (c0, ct, var) = schedule.posterior(i);
+                    let mean = ((clean * c0)? + (&x * ct)?)?;
+                    if var > 0.0 {
+                        (mean + (self.gaussian(rngs, k, channels)? * var.sqrt())?)?
                     } else {
                         mean
                     }
                 }
                 Sampler::Ddim { .. } => {
-                    let step = schedule.ddim_step(i, timesteps.get(j + 1).copied());
-                    let clean = ((&x * step.clean.sample)? + (&eps * step.clean.noise)?)?
-                        .clamp(-DDIM_CLIP, DDIM_CLIP)?;
+                    let step = schedule.ddim_step(timesteps.get(j + 1).copied());
                     ((clean * step.clean_weight)? + (eps * step.noise_weight)?)?
                 }
             };

@@ -55,23 +55,9 @@ impl ScheduleConfig {
     }
 }
 
-/// The coefficients of one reverse step, in f64.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ReverseStep {
-    /// Multiplies the noisy sample.
-    pub sample: f64,
-    /// Multiplies the predicted noise `ε̂`.
-    pub noise: f64,
-    /// Standard deviation of the fresh Gaussian noise added (0 for the last step and for DDIM).
-    pub sigma: f64,
-}
-
-/// The coefficients of one DDIM step: `x̂_0 = clean.sample · x_i + clean.noise · ε̂`, then
-/// `x_prev = clean_weight · x̂_0 + noise_weight · ε̂`.
+/// The coefficients of one DDIM step: `x_prev = clean_weight · x̂_0 + noise_weight · ε̂`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DdimStep {
-    /// The prediction of the clean sample (`sigma` is 0).
-    pub clean: ReverseStep,
     /// `√ᾱ_prev`.
     pub clean_weight: f64,
     /// `√(1 − ᾱ_prev)`.
@@ -158,37 +144,27 @@ impl NoiseSchedule {
         )
     }
 
-    /// The ancestral DDPM step from `i` to `i − 1`:
-    /// `x_{i−1} = (x_i − β_i / √(1 − ᾱ_i) ε̂) / √α_i + σ̃_i z`, `z ~ N(0, I)`.
+    /// The prediction of the clean sample from the noise prediction,
+    /// `x̂_0 = (x_i − √(1 − ᾱ_i) ε̂) / √ᾱ_i`, as the coefficients `(1/√ᾱ_i, −√(1 − ᾱ_i)/√ᾱ_i)`
+    /// of `x_i` and `ε̂`.
     ///
-    /// The mean is the paper's Eq. 9–10, which is the posterior mean of
-    /// [`NoiseSchedule::posterior`] with `x_0` predicted from `ε̂` (written in the `ε̂` form, so
-    /// no `1/√ᾱ_i` of order 1e5 appears in f32). Eq. 9–10 as printed stop at the mean; the
-    /// ancestral sampler of DDPM adds `σ̃_i z` with the posterior's standard deviation, which this
-    /// step does (without it every sample collapses toward the mean of the data).
-    pub fn ddpm_step(&self, i: usize) -> ReverseStep {
-        let (beta, ab) = (self.betas[i], self.alpha_bars[i]);
-        let inv_sqrt_alpha = 1.0 / (1.0 - beta).sqrt();
-        ReverseStep {
-            sample: inv_sqrt_alpha,
-            noise: -inv_sqrt_alpha * beta / (1.0 - ab).sqrt(),
-            sigma: self.posterior(i).2.sqrt(),
-        }
+    /// The ancestral DDPM step draws `x_{i−1}` from the posterior of
+    /// [`NoiseSchedule::posterior`] at this `x̂_0` (bounded first, see [`crate::Sampler`]). Its
+    /// mean is the paper's Eq. 9–10 written in `x̂_0`; Eq. 9–10 as printed stop at the mean,
+    /// while DDPM's ancestral sampler adds `σ̃_i z` with the posterior's standard deviation,
+    /// which the sampler does (without it every sample collapses toward the data mean).
+    pub fn clean_estimate(&self, i: usize) -> (f64, f64) {
+        let (a, b) = self.forward_coefficients(i);
+        (1.0 / a, -b / a)
     }
 
-    /// The deterministic DDIM step (η = 0) from `i` to `prev` (`None`: to the clean data):
-    /// `x̂_0 = (x_i − √(1 − ᾱ_i) ε̂) / √ᾱ_i`, then `x_prev = √ᾱ_prev x̂_0 + √(1 − ᾱ_prev) ε̂`.
-    /// Returned as `(x̂_0's coefficients of x_i and ε̂, x_prev's of x̂_0 and ε̂)`, so the caller
-    /// can bound `x̂_0` in between (see [`crate::Sampler::Ddim`]).
-    pub fn ddim_step(&self, i: usize, prev: Option<usize>) -> DdimStep {
-        let (a, b) = self.forward_coefficients(i);
+    /// The deterministic DDIM step (η = 0) to `prev` (`None`: to the clean data) from any later
+    /// step:
+    /// `x_prev = √ᾱ_prev x̂_0 + √(1 − ᾱ_prev) ε̂` with `x̂_0` from
+    /// [`NoiseSchedule::clean_estimate`] (bounded first, see [`crate::Sampler`]).
+    pub fn ddim_step(&self, prev: Option<usize>) -> DdimStep {
         let ab_prev = prev.map_or(1.0, |p| self.alpha_bars[p]);
         DdimStep {
-            clean: ReverseStep {
-                sample: 1.0 / a,
-                noise: -b / a,
-                sigma: 0.0,
-            },
             clean_weight: ab_prev.sqrt(),
             noise_weight: (1.0 - ab_prev).sqrt(),
         }
@@ -259,20 +235,20 @@ mod tests {
         for i in [1, 10, 200, 420] {
             let (a, b) = s.forward_coefficients(i);
             let x0 = (xt - b * eps) / a;
-            let (c0, ct, var) = s.posterior(i);
-            let step = s.ddpm_step(i);
-            let eq9 = step.sample * xt + step.noise * eps;
+            let (c0, ct, _) = s.posterior(i);
+            let beta = s.beta(i);
+            let eq9 = (xt - beta / (1.0 - s.alpha_bar(i)).sqrt() * eps) / (1.0 - beta).sqrt();
             assert!((eq9 - (c0 * x0 + ct * xt)).abs() < 1e-9, "DDPM at {i}");
-            assert!(close(step.sigma * step.sigma, var));
-            let prev = s.alpha_bar(i / 2);
-            let ddim = s.ddim_step(i, Some(i / 2));
-            let clean = ddim.clean.sample * xt + ddim.clean.noise * eps;
+            let (ca, ce) = s.clean_estimate(i);
+            let clean = ca * xt + ce * eps;
             assert!((clean - x0).abs() < 1e-9 * x0.abs().max(1.0));
+            let prev = s.alpha_bar(i / 2);
+            let ddim = s.ddim_step(Some(i / 2));
             let expected = prev.sqrt() * x0 + (1.0 - prev).sqrt() * eps;
             let got = ddim.clean_weight * clean + ddim.noise_weight * eps;
             assert!((got - expected).abs() < 1e-9);
         }
-        let last = s.ddim_step(5, None);
+        let last = s.ddim_step(None);
         assert_eq!((last.clean_weight, last.noise_weight), (1.0, 0.0));
     }
 
