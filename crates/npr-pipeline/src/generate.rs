@@ -12,8 +12,8 @@
 //!   with the SHA-256 of the poses, reused while the poses are the same;
 //! - `checkpoint/` while training runs (gone when it completes).
 //!
-//! Retraining g and h replaces the model folder and with it `diffusion/`, whose latents belong
-//! to the old networks.
+//! Saving other networks into the model folder drops `diffusion/` ([`PoseModel::save`]): its
+//! latents belong to the networks that extracted them.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -70,14 +70,7 @@ impl PoseModel {
         // Cut from g's graph: kept, the graphs of every pose's forward pass would stay alive.
         let latents = poses
             .iter()
-            .map(|p| {
-                let l = self.extract(p)?;
-                let anchors = l.separate_anchors().map(Tensor::detach);
-                let d = l.features().dim(1)?;
-                let (z, h, g) = (l.keypoints(), l.features(), l.global());
-                Ok(PoseLatent::new(z.detach(), h.detach(), g.detach(), d)?
-                    .with_anchors_of(anchors.as_ref())?)
-            })
+            .map(|p| Ok(self.extract(p)?.detach()))
             .collect::<Result<Vec<_>>>()?;
         std::fs::create_dir_all(&dir).map_err(PipelineError::io(&dir))?;
         write_latents(&dir, &latents, &fingerprint)?;
