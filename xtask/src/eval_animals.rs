@@ -313,7 +313,7 @@ fn picture(
             if let Some(r) = refined {
                 row.push((
                     r.transfers[i].clone(),
-                    "transfer + α".into(),
+                    "transfer + alpha".into(),
                     [235, 130, 170],
                 ));
             }

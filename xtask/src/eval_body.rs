@@ -377,6 +377,16 @@ fn table(r: &Results) -> String {
                 sum
             })
             .collect();
+        if counts[0] + counts[1] == 0 {
+            continue;
+        }
+        let pmd = |g: usize| {
+            if counts[g] == 0 {
+                "–".to_owned()
+            } else {
+                format!("{:.4}", sums[g].0.pmd * 1e3)
+            }
+        };
         let who = if subset {
             format!("{} close + {} wide refined", counts[0], counts[1])
         } else {
@@ -390,9 +400,9 @@ fn table(r: &Results) -> String {
         };
         let _ = writeln!(
             s,
-            "| {name} | {who} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {per_pose} |",
-            sums[0].0.pmd * 1e3,
-            sums[1].0.pmd * 1e3,
+            "| {name} | {who} | {} | {} | {:.4} | {:.4} | {:.4} | {per_pose} |",
+            pmd(0),
+            pmd(1),
             all.pmd * 1e3,
             all.mean_distance * 1e2,
             all.max_distance * 1e2
@@ -493,7 +503,7 @@ fn picture(
             ));
             if let Some(Some(alpha)) = alphas.get(t) {
                 let refined = jac.decode(&jac.refine(&latent, alpha)?, target)?;
-                row.push((refined, "Jacobian + α".to_owned(), [235, 130, 170]));
+                row.push((refined, "Jacobian + alpha".to_owned(), [235, 130, 170]));
             }
             if let Some((vert, vert_set)) = models.get(1) {
                 let vs = &vert_set.source_poses()[p];

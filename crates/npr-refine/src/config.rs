@@ -126,6 +126,11 @@ impl LossWeights {
 /// latents move by Σ_k ‖·‖² ≈ 1.9e3: Eq. 6's geometric terms are minimized by the unposed
 /// template, and λ_reg is what keeps the pose, so its value (and this sum's normalization) is
 /// the measurement that decides what α does; with λ_reg = 5e-2 α stays close to the identity.
+/// Measured with `cargo xtask eval-body` / `eval-animals` (docs/results.md, "Refinement α"): with
+/// these defaults α changes the body's PMD by under 0.1 % and the elephant's by −0.8 %;
+/// λ_reg = 5e-4 gives −1.3 % on two close body identities (lr 1e-4 or 1e-3 alike); λ_reg = 0
+/// unposes the mesh. The paper's Eq. 12 sums where these terms average, so its λ_reg
+/// corresponds to about 5e-2 / #E here.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitOptions {
     /// The sizes of α.
