@@ -18,7 +18,7 @@ use npr_render::View;
 
 use crate::eval_body::EvalRunArgs;
 use crate::pictures::{Row, write_rows};
-use crate::refine::fit_or_reuse;
+use crate::refine::{describe, fit_or_reuse};
 use crate::workspace_root;
 
 /// Options of `cargo xtask eval-animals`.
@@ -222,14 +222,9 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
                 )?;
                 let _ = writeln!(
                     fit_times,
-                    "{}: α {} steps, batch {}, lr {:e}, λ {}/{}/{}: {}",
+                    "{}: α {}: {}",
                     pair.name,
-                    options.steps,
-                    options.batch,
-                    options.lr,
-                    options.loss.lap,
-                    options.loss.edge,
-                    options.loss.reg,
+                    describe(&options),
                     seconds.map_or("reused".into(), |s| format!("fitted in {s:.0} s"))
                 );
                 Some(transfer_all(&model, &set, pair.seen, Some(&refinement))?)

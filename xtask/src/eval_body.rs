@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_data::PoseSet;
-use npr_eval::{ErrorSummary, FlipCounts, FlipSummary};
+use npr_eval::{ErrorSummary, FlipSummary};
 use npr_nets::SamplingFrame;
 use npr_pipeline::{
     EvalReport, EvalSet, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
@@ -289,10 +289,11 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             jacobian: reports[0].targets[i].transfer,
             jacobian_flips: reports[0].targets[i].flips.clone(),
             refined: refined.as_ref().and_then(|(report, seconds)| {
-                let chosen =
-                    args.refine_identities.is_empty() || args.refine_identities.contains(&i);
                 let t = &report.targets[i];
-                chosen.then(|| (t.transfer, t.flips.clone(), seconds[i]))
+                alphas
+                    .get(i)
+                    .is_some_and(Option::is_some)
+                    .then(|| (t.transfer, t.flips.clone(), seconds[i]))
             }),
             vertex: reports
                 .get(1)
@@ -340,24 +341,26 @@ fn table(r: &Results) -> String {
         s,
         "| method | identities | PMD ×10⁻³ close | PMD ×10⁻³ wide | PMD ×10⁻³ all | mean dist ×10⁻² all | max dist ×10⁻² all | inverted faces per pose |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
     );
-    type Pick = fn(&IdentityRow) -> Option<(&ErrorSummary, &FlipSummary)>;
+    type Pick = fn(&IdentityRow) -> Option<(&ErrorSummary, Option<&FlipSummary>)>;
     let mut methods: Vec<(&str, bool, Pick)> = vec![
         ("Jacobian (ours, small)", false, |i| {
-            Some((&i.jacobian, &i.jacobian_flips))
+            Some((&i.jacobian, Some(&i.jacobian_flips)))
         }),
         ("vertex (Sec. 3.2, small)", false, |i| {
-            i.vertex.as_ref().map(|(e, f)| (e, f))
+            i.vertex.as_ref().map(|(e, f)| (e, Some(f)))
         }),
         ("no transfer (target at rest)", false, |i| {
-            Some((&i.no_transfer, &NO_FLIPS))
+            Some((&i.no_transfer, None))
         }),
     ];
     if r.identities.iter().any(|i| i.refined.is_some()) {
         methods.push(("Jacobian (ours, small)", true, |i| {
-            i.refined.as_ref().map(|_| (&i.jacobian, &i.jacobian_flips))
+            i.refined
+                .as_ref()
+                .map(|_| (&i.jacobian, Some(&i.jacobian_flips)))
         }));
         methods.push(("Jacobian + α (Sec. 3.4)", true, |i| {
-            i.refined.as_ref().map(|(e, f, _)| (e, f))
+            i.refined.as_ref().map(|(e, f, _)| (e, Some(f)))
         }));
     }
     for (name, subset, pick) in methods {
@@ -369,7 +372,9 @@ fn table(r: &Results) -> String {
                 let mut sum = (ErrorSummary::default(), FlipSummary::default());
                 for (e, f) in r.identities.iter().filter(|i| keep(i)).filter_map(pick) {
                     sum.0.merge(e);
-                    sum.1.merge(f);
+                    if let Some(f) = f {
+                        sum.1.merge(f);
+                    }
                     if g < 2 {
                         counts[g] += 1;
                     }
@@ -439,26 +444,10 @@ fn table(r: &Results) -> String {
                 fits.iter().sum::<f64>() / fits.len() as f64
             )
         };
-        let _ = writeln!(
-            s,
-            "α: {} steps of batch {} at lr {:e}, λ_lap {} λ_edge {} λ_reg {}; {timing}.",
-            o.steps, o.batch, o.lr, o.loss.lap, o.loss.edge, o.loss.reg
-        );
+        let _ = writeln!(s, "α: {}; {timing}.", crate::refine::describe(o));
     }
     s
 }
-
-/// No inverted faces: the target template at rest.
-static NO_FLIPS: FlipSummary = FlipSummary {
-    meshes: 0,
-    total: FlipCounts {
-        faces: 0,
-        inverted: 0,
-        against_rigid: 0,
-        undetermined: 0,
-    },
-    worst: None,
-};
 
 /// Rows = two close and two wide identities (refined ones when there are): per test pose,
 /// source, reference, Jacobian, Jacobian + α where the identity has one, vertex where trained.

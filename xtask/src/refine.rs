@@ -57,6 +57,19 @@ impl RefineArgs {
     }
 }
 
+/// `options` as the drivers' reports state them: steps, batch, learning rate, loss weights.
+pub fn describe(options: &FitOptions) -> String {
+    format!(
+        "{} steps of batch {} at lr {:e}, λ_lap {} λ_edge {} λ_reg {}",
+        options.steps,
+        options.batch,
+        options.lr,
+        options.loss.lap,
+        options.loss.edge,
+        options.loss.reg
+    )
+}
+
 /// α for `target`: the one stored in `model_dir` when it was fitted with `options` (and not
 /// `fresh`), otherwise a fit on the latents of `poses` (stored there), resuming an interrupted
 /// fit with the same options unless `fresh`. Returns α and the seconds the fit took (`None`

@@ -185,12 +185,9 @@ impl PoseModel {
     pub fn save(&self, dir: &Path) -> Result<()> {
         write_dir_atomically(dir, |tmp| {
             self.nets.save(&tmp.join(NETS_FILE))?;
-            let same_nets = |old: &Path| -> Result<bool> {
-                let new = tmp.join(NETS_FILE);
-                let read = |p: &Path| std::fs::read(p).map_err(PipelineError::io(p));
-                Ok(old.is_file() && read(old)? == read(&new)?)
-            };
-            if same_nets(&dir.join(NETS_FILE))? {
+            let (old, new) = (dir.join(NETS_FILE), tmp.join(NETS_FILE));
+            let read = |p: &Path| std::fs::read(p).map_err(PipelineError::io(p));
+            if old.is_file() && read(&old)? == read(&new)? {
                 for product in [crate::REFINED_DIR, crate::DIFFUSION_DIR] {
                     let from = dir.join(product);
                     if from.is_dir() {
