@@ -6,7 +6,8 @@ use npr_geom::DVec3;
 use npr_geom::sampling::KnnIndex;
 
 use crate::extractor::positions_tensor;
-use crate::layers::{CrossAttention, CrossAttentionInput, Dense, Neighbourhood};
+use crate::layers::{CrossAttention, CrossAttentionInput, Dense, Neighbourhood, relu};
+use crate::memo::LastResult;
 use crate::{ApplierConfig, ApplierOutput, NetsError, PoseLatent, Result};
 
 /// One residual block of the head: `h ← h + fc2(ReLU(fc1(ReLU(h)) + proj(a)))`.
@@ -37,6 +38,9 @@ pub struct PoseApplier {
     input: Dense,
     blocks: Vec<HeadBlock>,
     out: Dense,
+    /// The neighbourhood of the last (anchors, queries) decoded: with keypoints sampled at rest
+    /// every pose of a source has the same anchors, and training decodes on one template.
+    nearest: LastResult<(Vec<DVec3>, Vec<DVec3>), Neighbourhood>,
 }
 
 impl PoseApplier {
@@ -63,6 +67,7 @@ impl PoseApplier {
                 })
                 .collect::<candle_core::Result<_>>()?,
             out: Dense::zeroed(h, out_dim, vb.pp("out"))?,
+            nearest: LastResult::default(),
         })
     }
 
@@ -89,11 +94,16 @@ impl PoseApplier {
                 got: 0,
             });
         }
-        let index = KnnIndex::new(&latent.anchor_positions()?)?;
-        let nearest = Neighbourhood::from_knn(
-            &index.query(queries, self.config.k.min(index.len()))?,
-            self.config.length_scale,
-            &self.device,
+        let nearest = self.nearest.get_or_try(
+            (latent.anchor_positions()?, queries.to_vec()),
+            |(anchors, queries)| -> Result<Neighbourhood> {
+                let index = KnnIndex::new(anchors)?;
+                Ok(Neighbourhood::from_knn(
+                    &index.query(queries, self.config.k.min(index.len()))?,
+                    self.config.length_scale,
+                    &self.device,
+                )?)
+            },
         )?;
         let q = positions_tensor(queries, &self.device)?;
         let a = self.attn.forward(CrossAttentionInput {
@@ -105,10 +115,10 @@ impl PoseApplier {
         })?;
         let mut h = self.input.forward(&a)?;
         for b in &self.blocks {
-            let inner = b.fc1.forward(&h.relu()?)?.add(&b.proj.forward(&a)?)?;
-            h = (h + b.fc2.forward(&inner.relu()?)?)?;
+            let inner = b.fc1.forward(&relu(&h)?)?.add(&b.proj.forward(&a)?)?;
+            h = (h + b.fc2.forward(&relu(&inner)?)?)?;
         }
-        let out = self.out.forward(&h.relu()?)?;
+        let out = self.out.forward(&relu(&h)?)?;
         Ok(match self.config.output {
             ApplierOutput::Jacobians => {
                 let eye = Tensor::eye(3, out.dtype(), &self.device)?.reshape((1, 9))?;

@@ -9,6 +9,7 @@ use crate::layers::{
     Dense, FullAttention, FullAttentionConfig, Mlp, Neighbourhood, ResidualMlp,
     TransitionAttention, TransitionDown, VectorAttention, mean_neighbour_distance,
 };
+use crate::memo::LastResult;
 use crate::{
     ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, NetsError, PoseLatent, Result,
     SamplingFrame, Tokens, TransitionKind,
@@ -51,6 +52,7 @@ impl ExtractorPlan {
 
 /// The FPS levels of one input and their raw k-nearest neighbours (before any scaling): what
 /// [`PoseExtractor::plan`] wraps and [`NetsConfig::with_length_scales_of`] measures.
+#[derive(Clone, Debug)]
 struct Levels {
     /// Level-0 rows as indices into the tokens.
     input: Vec<u32>,
@@ -278,6 +280,8 @@ pub struct PoseExtractor {
     post2: Option<ResidualMlp>,
     full: Vec<FinalBlock>,
     global: Mlp,
+    /// The levels of the last rest positions sampled (every pose of a source shares them).
+    rest_levels: LastResult<(Vec<DVec3>, usize), Levels>,
 }
 
 impl PoseExtractor {
@@ -331,6 +335,7 @@ impl PoseExtractor {
                 .map(|i| final_block(vb.pp(format!("full{i}"))))
                 .collect::<candle_core::Result<_>>()?,
             global: Mlp::new(d, d, d, vb.pp("global"))?,
+            rest_levels: LastResult::default(),
         })
     }
 
@@ -350,7 +355,11 @@ impl PoseExtractor {
             SamplingFrame::Posed => (Levels::sample(cfg, positions, start)?, None),
             SamplingFrame::Rest => {
                 let rest = tokens.rest().ok_or(NetsError::MissingRest)?;
-                let mut levels = Levels::sample(cfg, rest, start)?;
+                let mut levels = self
+                    .rest_levels
+                    .get_or_try((rest.to_vec(), start), |(rest, start)| {
+                        Levels::sample(cfg, rest, *start)
+                    })?;
                 let anchors = positions_tensor(&levels.points[2], &self.device)?;
                 levels.move_to(positions);
                 (levels, Some(anchors))

@@ -46,6 +46,7 @@ mod error;
 mod extractor;
 mod init;
 mod latent;
+mod memo;
 mod model;
 mod optim;
 mod tokens;

@@ -15,7 +15,7 @@ use npr_nets::{
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
-use common::{fox_frame, vertices_tensor};
+use common::{fox_frame, max_abs, vertices_tensor};
 
 fn tokens_for(kind: TokenKind) -> (Tokens, Vec<DVec3>) {
     let (template, pose) = fox_frame();
@@ -65,16 +65,7 @@ fn zero_initialized_head_starts_at_the_template() {
 
 /// Every max-abs difference between two tensors of the same shape.
 fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .max(0)
-        .unwrap()
-        .to_scalar()
-        .unwrap()
+    max_abs(&(a - b).unwrap()) as f32
 }
 
 /// The latent of the Fox frame under `config` is the same for a shuffled token order.
@@ -319,26 +310,6 @@ fn checkpoint_mismatch_is_reported() {
         }
         other => panic!("expected a mismatch, got {other:?}"),
     }
-}
-
-#[test]
-fn fused_neighbour_softmax_matches_candle() {
-    let x = Var::from_tensor(&Tensor::randn(0f32, 3.0, (37, 8, 5), &Device::Cpu).unwrap()).unwrap();
-    let weights = Tensor::randn(0f32, 1.0, (37, 8, 5), &Device::Cpu).unwrap();
-    let fused = npr_nets::layers::neighbour_softmax(&x).unwrap();
-    let reference = candle_nn::ops::softmax(&x, 1).unwrap();
-    assert!(max_diff(&fused, &reference) < 1e-6);
-    let grad = |y: Tensor| {
-        let g = y
-            .mul(&weights)
-            .unwrap()
-            .sum_all()
-            .unwrap()
-            .backward()
-            .unwrap();
-        g.get(&x).unwrap().clone()
-    };
-    assert!(max_diff(&grad(fused), &grad(reference)) < 1e-6);
 }
 
 /// The small Jacobian networks with length scales measured on the Fox template and a non-zero

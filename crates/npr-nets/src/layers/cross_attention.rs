@@ -70,11 +70,10 @@ impl CrossAttention {
             ],
             1,
         )?;
-        let query = self.phi.forward(&global)?.unsqueeze(0)?;
+        let query = self.phi.forward(&global)?;
         let logits = self
             .gamma
-            .forward(&delta.sub(&keys)?.broadcast_add(&query)?)?;
-        let w = super::neighbour_softmax(&logits)?;
-        w.mul(&values.add(&delta)?)?.sum(1)
+            .forward(&super::neighbour_relation(&delta, &keys, &query)?)?;
+        super::neighbour_attention(&logits, &values.add(&delta)?)
     }
 }

@@ -2,18 +2,26 @@
 //! (its `vb.pp(…)` names are the checkpoint layout) and runs on explicit neighbour indices
 //! computed outside autograd by npr-geom ([`Neighbourhood`]).
 //!
-//! CPU cost notes (measured, see the crate documentation): bias and affine parameters are
-//! broadcast over rows with a ones-vector matmul ([`broadcast_rows`]) because the backward pass of
-//! a broadcast add sums with `sum_keepdim(0)`, which is an order of magnitude slower than the
-//! matmul; neighbour features are gathered once per block with `index_select`.
+//! CPU cost notes (measured, docs/benchmarks.md "Fused layers"): on f32 CPU tensors the hot
+//! layers are single candle custom ops with hand-written backward passes ([`Dense`] with its
+//! bias and an optional ReLU, LayerNorm in [`Norm`], [`relu`], the vector attention's relation
+//! [`neighbour_relation`] and its softmax-weighted sum [`neighbour_attention`]), sharing the
+//! kernels of `host.rs`; each skips the gradients of arguments that depend on no variable and
+//! gives results that do not depend on the thread count. Other devices and dtypes run candle's
+//! composite ops, where biases broadcast over rows through a ones-vector matmul
+//! ([`broadcast_rows`]) because a broadcast add's backward (`sum_keepdim(0)`) is an order of
+//! magnitude slower. Neighbour features are gathered once per block with `index_select`.
 
 mod cross_attention;
 mod dense;
 mod full_attention;
+mod host;
 mod mlp;
+mod neighbour_attention;
 mod norm;
 mod point_attention;
-mod softmax;
+mod relation;
+mod relu;
 mod transition_attention;
 mod transition_down;
 
@@ -21,9 +29,11 @@ pub use cross_attention::{CrossAttention, CrossAttentionInput};
 pub use dense::Dense;
 pub use full_attention::{FullAttention, FullAttentionConfig};
 pub use mlp::{Mlp, ResidualMlp};
+pub use neighbour_attention::neighbour_attention;
 pub use norm::{Norm, NormKind};
 pub use point_attention::VectorAttention;
-pub use softmax::neighbour_softmax;
+pub use relation::neighbour_relation;
+pub use relu::relu;
 pub use transition_attention::TransitionAttention;
 pub use transition_down::{Pooling, TransitionDown};
 

@@ -47,14 +47,13 @@ impl VectorCore {
     ) -> Result<Tensor> {
         // The map φ(q_i) − ψ(x_j) is linear, so ψ and α run on the #N points and the results are
         // gathered, instead of gathering x and running them on #Q·k rows.
-        let q = self.phi.forward(queries)?.unsqueeze(1)?;
+        let q = self.phi.forward(queries)?;
         let k = nbrs.gather(&self.psi.forward(x)?)?;
         let v = nbrs.gather(&self.alpha.forward(x)?)?;
         let logits = self
             .gamma
-            .forward(&k.broadcast_sub(&q)?.neg()?.add(delta)?)?;
-        let w = super::neighbour_softmax(&logits)?;
-        w.mul(&v.add(delta)?)?.sum(1)
+            .forward(&super::neighbour_relation(delta, &k, &q)?)?;
+        super::neighbour_attention(&logits, &v.add(delta)?)
     }
 }
 

@@ -58,12 +58,9 @@ impl TransitionDown {
     ) -> Result<Tensor> {
         let rel = nbrs.offsets(p, sampled)?;
         let grouped = Tensor::cat(&[&rel, &nbrs.gather(x)?], 2)?;
-        let f = self.norm.forward(&self.proj.forward(&grouped)?)?.relu()?;
+        let f = super::relu(&self.norm.forward(&self.proj.forward(&grouped)?)?)?;
         match &self.score {
-            Some(score) => {
-                let w = super::neighbour_softmax(&score.forward(&f)?)?;
-                w.mul(&f)?.sum(1)
-            }
+            Some(score) => super::neighbour_attention(&score.forward(&f)?, &f),
             None => f.max(1),
         }
     }
