@@ -7,6 +7,9 @@
 //! small configuration with each of the authors' block options alone, all three, and
 //! `NetsConfig::small_authors` (`cargo bench -p npr-nets --bench nets -- g_fox_blocks`).
 //!
+//! Group `applier_large`: h of the small configuration on a torus of 84,872 faces, the size of
+//! the Sumner elephant (`cargo bench -p npr-nets --bench nets -- applier_large`).
+//!
 //! Prints each configuration's parameter count; with `NPR_NETS_PEER_DIR` set it also writes the
 //! weights and reference outputs that the PyTorch script checks itself against
 //! ([`dump_for_peer`]). With `NPR_NETS_CPU_TIME` set, criterion measures the CPU time of the
@@ -21,7 +24,15 @@ use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, UnitCubeTransform};
-use npr_nets::{FinalBlockKind, NetsConfig, PoseLatent, PoseNets, Tokens, TransitionKind};
+use npr_nets::{
+    ExtractorPlan, FinalBlockKind, NetsConfig, PoseExtractor, PoseLatent, PoseNets, Tokens,
+    TransitionKind,
+};
+
+/// The allocator of the binaries that run the networks (npr, xtask), so the bench measures what
+/// users get: with glibc's, every freed block of a large op is unmapped and faulted in again.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -187,20 +198,19 @@ fn nets<M: Measurement>(c: &mut Criterion<M>) {
                     loss.backward().unwrap()
                 })
             });
-            let z = g.forward(&case.tokens, &plan).unwrap();
-            let z = PoseLatent::new(
-                z.keypoints().detach(),
-                z.features().detach(),
-                z.global().detach(),
-                config.extractor.latent_dim,
-            )
-            .unwrap();
+            let latents = alternating_latents(g, &case.tokens, &plan);
+            let mut calls = 0usize;
             group.bench_function(format!("h_forward_{faces}"), |b| {
-                b.iter(|| h.forward(black_box(&z), &case.queries).unwrap())
+                b.iter(|| {
+                    calls += 1;
+                    h.forward(black_box(&latents[calls % 2]), &case.queries)
+                        .unwrap()
+                })
             });
             group.bench_function(format!("h_forward_backward_{faces}"), |b| {
                 b.iter(|| {
-                    squared_sum(&h.forward(&z, &case.queries).unwrap())
+                    calls += 1;
+                    squared_sum(&h.forward(&latents[calls % 2], &case.queries).unwrap())
                         .backward()
                         .unwrap()
                 })
@@ -208,6 +218,62 @@ fn nets<M: Measurement>(c: &mut Criterion<M>) {
         }
         group.finish();
     }
+}
+
+/// Two detached latents of one pose whose keypoints differ by 1e-6, so that h, called on them
+/// in turn, redoes its keypoint kNN every call (its one-entry memo never hits), as PyTorch's
+/// side of the comparison does.
+fn alternating_latents(
+    g: &PoseExtractor,
+    tokens: &Tokens,
+    plan: &ExtractorPlan,
+) -> [PoseLatent; 2] {
+    let z = g.forward(tokens, plan).unwrap();
+    let latent = |shift: f64| {
+        PoseLatent::new(
+            (z.keypoints().detach() + shift).unwrap(),
+            z.features().detach(),
+            z.global().detach(),
+            z.features().dim(1).unwrap(),
+        )
+        .unwrap()
+    };
+    [latent(0.0), latent(1e-6)]
+}
+
+/// h of the small configuration on a torus of 84,872 faces (the Sumner elephant has 84,638),
+/// forward with the autograd graph (`forward`) and without (`infer`): issue 14's "one pose onto
+/// the elephant" without the Poisson solve. Peak memory: run one routine alone under
+/// `/usr/bin/time -v`.
+fn applier_large<M: Measurement>(c: &mut Criterion<M>) {
+    let case = case(206);
+    let config = NetsConfig::small();
+    let nets = PoseNets::new(config, 0, &Device::Cpu).expect("builds");
+    let plan = nets.extractor().plan(&case.tokens, 0).expect("plan");
+    let latents = alternating_latents(nets.extractor(), &case.tokens, &plan);
+    let mut group = c.benchmark_group("applier_large");
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
+    let mut calls = 0usize;
+    group.bench_function("h_forward_85k", |b| {
+        b.iter(|| {
+            calls += 1;
+            nets.applier()
+                .forward(black_box(&latents[calls % 2]), &case.queries)
+                .unwrap()
+        })
+    });
+    group.bench_function("h_infer_85k", |b| {
+        b.iter(|| {
+            calls += 1;
+            nets.applier()
+                .infer(black_box(&latents[calls % 2]), &case.queries)
+                .unwrap()
+        })
+    });
+    group.finish();
 }
 
 /// g on the Fox frame's face tokens, small configuration, with the authors' block options.
@@ -255,6 +321,7 @@ fn fox_blocks<M: Measurement>(c: &mut Criterion<M>) {
 
 fn run<M: Measurement>(mut c: Criterion<M>) {
     nets(&mut c);
+    applier_large(&mut c);
     fox_blocks(&mut c);
     c.final_summary();
 }

@@ -10,6 +10,13 @@ use crate::layers::{CrossAttention, CrossAttentionInput, Dense, Neighbourhood, r
 use crate::memo::LastResult;
 use crate::{ApplierConfig, ApplierOutput, NetsError, PoseLatent, Result};
 
+/// Queries decoded together by [`PoseApplier::forward`]: at the small configuration's width a
+/// block's largest tensors (`#Q·(k+1) by 64` f32) are about 4 MB. Measured on h of the small
+/// configuration over 84,872 torus faces (`cargo bench -p npr-nets --bench nets --
+/// applier_large`): 256 → 776 ms, 512 → 762, 1024 → 595, 2048 → 665, 4096 → 678, one block →
+/// about 2 s.
+pub const QUERY_BLOCK: usize = 1024;
+
 /// One residual block of the head: `h ← h + fc2(ReLU(fc1(ReLU(h)) + proj(a)))`.
 #[derive(Clone, Debug)]
 struct HeadBlock {
@@ -77,8 +84,23 @@ impl PoseApplier {
     }
 
     /// Applies `latent` at `queries  #Q by 3` → `J  #Q by 3 by 3` (row-major, npr-geom's layout)
-    /// or `V  #Q by 3`.
+    /// or `V  #Q by 3`, differentiable in the latent and the parameters.
+    ///
+    /// Queries are decoded in blocks of [`QUERY_BLOCK`] (h is a local field, so a block's
+    /// output does not depend on the others): the blocks' intermediate tensors stay
+    /// cache-sized on large targets.
     pub fn forward(&self, latent: &PoseLatent, queries: &[DVec3]) -> Result<Tensor> {
+        self.decode(latent, queries, false)
+    }
+
+    /// [`PoseApplier::forward`] for inference: the same values, detached from the graph block
+    /// by block, so a block's intermediate tensors are freed as soon as it is decoded (peak
+    /// memory of one block instead of the whole target).
+    pub fn infer(&self, latent: &PoseLatent, queries: &[DVec3]) -> Result<Tensor> {
+        self.decode(latent, queries, true)
+    }
+
+    fn decode(&self, latent: &PoseLatent, queries: &[DVec3], detach: bool) -> Result<Tensor> {
         if latent.features().dim(1)? != self.config.latent_dim {
             return Err(NetsError::LatentShape {
                 keypoints: latent.keypoints().dims().to_vec(),
@@ -105,13 +127,38 @@ impl PoseApplier {
                 )?)
             },
         )?;
+        let blocks = queries.len().div_ceil(QUERY_BLOCK);
+        let block = |i: usize| -> Result<Tensor> {
+            let rows = i * QUERY_BLOCK..((i + 1) * QUERY_BLOCK).min(queries.len());
+            let nearest = if blocks == 1 {
+                nearest.clone()
+            } else {
+                nearest.rows(rows.clone())?
+            };
+            let out = self.decode_block(latent, &queries[rows], &nearest)?;
+            Ok(if detach { out.detach() } else { out })
+        };
+        if blocks == 1 {
+            return block(0);
+        }
+        let parts = (0..blocks).map(block).collect::<Result<Vec<_>>>()?;
+        Ok(Tensor::cat(&parts, 0)?)
+    }
+
+    /// One block of queries and their keypoint neighbourhood.
+    fn decode_block(
+        &self,
+        latent: &PoseLatent,
+        queries: &[DVec3],
+        nearest: &Neighbourhood,
+    ) -> Result<Tensor> {
         let q = positions_tensor(queries, &self.device)?;
         let a = self.attn.forward(CrossAttentionInput {
             features: latent.features(),
             keypoints: latent.anchors(),
             global: latent.global(),
             queries: &q,
-            nearest: &nearest,
+            nearest,
         })?;
         let mut h = self.input.forward(&a)?;
         for b in &self.blocks {

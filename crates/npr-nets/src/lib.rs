@@ -53,7 +53,7 @@ mod tokens;
 
 pub mod layers;
 
-pub use applier::PoseApplier;
+pub use applier::{PoseApplier, QUERY_BLOCK};
 pub use atomic::{recover_dir, write_dir_atomically};
 pub use config::{
     ApplierConfig, ApplierOutput, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig,

@@ -693,3 +693,32 @@ fn configurations_without_a_sampling_frame_read_as_posed() {
     assert_eq!(read.extractor.sampling, SamplingFrame::Posed);
     assert_eq!(read, NetsConfig::small());
 }
+
+/// h decodes large query sets in blocks of `QUERY_BLOCK`: the result is the same as decoding
+/// any subset alone (h is a local field), and `infer` gives `forward`'s values bit for bit.
+#[test]
+fn blocked_decoding_matches_decoding_subsets_and_inference() {
+    let (nets, centroids) = measured_nets_with_live_head(8);
+    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let latent = nets.extractor().extract(&tokens, 0).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let queries: Vec<DVec3> = (0..npr_nets::QUERY_BLOCK * 2 + 300)
+        .map(|i| {
+            let jitter = DVec3::new(rng.random(), rng.random(), rng.random()) * 0.01;
+            centroids[i % centroids.len()] + jitter
+        })
+        .collect();
+    let h = nets.applier();
+    let all = h.forward(&latent, &queries).unwrap();
+    assert_eq!(max_diff(&all, &h.infer(&latent, &queries).unwrap()), 0.0);
+    for rows in [
+        0..7,
+        1000..1100,
+        2040..2060,
+        queries.len() - 5..queries.len(),
+    ] {
+        let alone = h.forward(&latent, &queries[rows.clone()]).unwrap();
+        let part = all.narrow(0, rows.start, rows.len()).unwrap();
+        assert!(max_diff(&alone, &part) < 1e-5, "rows {rows:?}");
+    }
+}

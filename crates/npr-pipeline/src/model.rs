@@ -135,6 +135,17 @@ impl PoseModel {
     /// differentiable): the Poisson solve of the predicted Jacobians (centred on the vertex
     /// mean) or the predicted vertices.
     pub fn decode_tensor(&self, latent: &PoseLatent, target: &TargetTemplate) -> Result<Tensor> {
+        self.decode_output(latent, target, false)
+    }
+
+    /// [`PoseModel::decode_tensor`], detached from the graph when `inference` (h frees each
+    /// block of queries as it goes: [`npr_nets::PoseApplier::infer`]).
+    fn decode_output(
+        &self,
+        latent: &PoseLatent,
+        target: &TargetTemplate,
+        inference: bool,
+    ) -> Result<Tensor> {
         if target.variant() != self.variant {
             return Err(PipelineError::InvalidArgument {
                 name: "target",
@@ -147,7 +158,12 @@ impl PoseModel {
                 ),
             });
         }
-        let out = self.nets.applier().forward(latent, target.queries())?;
+        let applier = self.nets.applier();
+        let out = if inference {
+            applier.infer(latent, target.queries())?
+        } else {
+            applier.forward(latent, target.queries())?
+        };
         Ok(match target.solver() {
             Some(solver) => solver.solve_tensor(&out)?,
             None => out,
@@ -158,7 +174,7 @@ impl PoseModel {
     /// variant fixes shape only, not placement: its solution is moved so that its vertex mean
     /// is the template's.
     pub fn decode(&self, latent: &PoseLatent, target: &TargetTemplate) -> Result<TriMesh> {
-        let mut positions = tensor_points(&self.decode_tensor(latent, target)?)?;
+        let mut positions = tensor_points(&self.decode_output(latent, target, true)?)?;
         let template = target.prepared().mesh();
         if self.variant == Variant::Jacobian {
             let mean = mean_point(template.positions());

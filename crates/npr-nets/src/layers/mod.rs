@@ -123,6 +123,22 @@ impl Neighbourhood {
         &self.indices
     }
 
+    /// The neighbourhoods of queries `rows` only (same k and scale).
+    pub fn rows(&self, rows: std::ops::Range<usize>) -> Result<Self> {
+        if rows.start > rows.end || rows.end > self.queries {
+            candle_core::bail!(
+                "rows {rows:?} of a neighbourhood of {} queries",
+                self.queries
+            );
+        }
+        Self::new(
+            &self.host[rows.start * self.k..rows.end * self.k],
+            self.k,
+            self.scale,
+            self.indices.device(),
+        )
+    }
+
     /// The same neighbourhood with index `extra` appended to every row (k + 1 per query).
     pub fn with_extra_column(&self, extra: u32) -> Result<Self> {
         let rows: Vec<u32> = self
