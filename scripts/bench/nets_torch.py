@@ -130,14 +130,18 @@ def fps(points, m, start):
 
 
 class Neighbourhood:
-    """`idx  #Q by k` (nearest first) and the mean non-zero distance (`layers::Neighbourhood`)."""
+    """`idx  #Q by k` (nearest first) and a fixed length scale (`layers::Neighbourhood`).
 
-    def __init__(self, tree, queries, k):
+    The scale is a number of the model's config, never a statistic of the input; the bench's
+    configurations (`NetsConfig::small()` and `default()` without `with_length_scales_of`) use
+    1 at every level (`ExtractorScales::RAW`, `ApplierConfig::length_scale`).
+    """
+
+    def __init__(self, tree, queries, k, scale=1.0):
         k = min(k, tree.n)
-        d, i = tree.query(queries, k=k, workers=-1)
-        d, i = d.reshape(len(queries), k), i.reshape(len(queries), k)
-        nz = d[d > 0]
-        self.scale = float(nz.mean()) if nz.size else 1.0
+        _, i = tree.query(queries, k=k, workers=-1)
+        i = i.reshape(len(queries), k)
+        self.scale = scale
         self.k = k
         self.queries = len(queries)
         self.idx = torch.from_numpy(i.reshape(-1).astype(np.int64))
