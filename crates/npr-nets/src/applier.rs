@@ -127,21 +127,15 @@ impl PoseApplier {
                 )?)
             },
         )?;
-        let blocks = queries.len().div_ceil(QUERY_BLOCK);
-        let block = |i: usize| -> Result<Tensor> {
-            let rows = i * QUERY_BLOCK..((i + 1) * QUERY_BLOCK).min(queries.len());
-            let nearest = if blocks == 1 {
-                nearest.clone()
-            } else {
-                nearest.rows(rows.clone())?
-            };
-            let out = self.decode_block(latent, &queries[rows], &nearest)?;
-            Ok(if detach { out.detach() } else { out })
-        };
-        if blocks == 1 {
-            return block(0);
-        }
-        let parts = (0..blocks).map(block).collect::<Result<Vec<_>>>()?;
+        let parts = (0..queries.len().div_ceil(QUERY_BLOCK))
+            .map(|i| -> Result<Tensor> {
+                let rows = i * QUERY_BLOCK..((i + 1) * QUERY_BLOCK).min(queries.len());
+                let nearest = nearest.rows(rows.clone())?;
+                let out = self.decode_block(latent, &queries[rows], &nearest)?;
+                Ok(if detach { out.detach() } else { out })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        // `cat` of one block is that block.
         Ok(Tensor::cat(&parts, 0)?)
     }
 

@@ -167,13 +167,7 @@ impl CustomOp3 for DenseOp {
                     })
                 })
             });
-            let db = b.track_op().then(|| {
-                host::sum_over_row_blocks(g, d_out, d_out, |_, g_rows, partial| {
-                    for row in g_rows.chunks_exact(d_out) {
-                        partial.iter_mut().zip(row).for_each(|(s, v)| *s += v);
-                    }
-                })
-            });
+            let db = b.track_op().then(|| host::column_sums(g, d_out));
             (dx, dw, db)
         })?;
         Ok((

@@ -6,8 +6,8 @@
 //! accumulations) to the graph; a `Dense` was a matmul, a ones-vector matmul for the bias and an
 //! add, forward and backward. docs/benchmarks.md ("Fused layers") measures what fusing buys.
 //!
-//! Determinism: results never depend on the thread count. Products split over output rows and
-//! columns only (as gemm does); reductions over rows (weight and bias gradients, LayerNorm's
+//! Determinism: results never depend on the thread count. Products split over output blocks
+//! only (faer's parallel product); reductions over rows (weight and bias gradients, LayerNorm's
 //! affine gradients) sum fixed-size row blocks in parallel and then add the partial sums in
 //! block order, whatever the number of threads.
 
@@ -132,11 +132,25 @@ pub(crate) fn sum_over_row_blocks(
             partial
         })
         .collect();
-    let mut total = vec![0f32; out];
-    for partial in &blocks {
+    add_in_block_order(&blocks, out)
+}
+
+/// The sum of per-block partial results of `len` values, added in block order.
+pub(crate) fn add_in_block_order(partials: &[Vec<f32>], len: usize) -> Vec<f32> {
+    let mut total = vec![0f32; len];
+    for partial in partials {
         total.iter_mut().zip(partial).for_each(|(t, p)| *t += p);
     }
     total
+}
+
+/// Column sums of a row-major matrix of width `width` (`Σ_rows`), by [`sum_over_row_blocks`].
+pub(crate) fn column_sums(values: &[f32], width: usize) -> Vec<f32> {
+    sum_over_row_blocks(values, width, width, |_, rows, partial| {
+        for row in rows.chunks_exact(width) {
+            partial.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+        }
+    })
 }
 
 /// Rows per parallel task of a row-wise loop: enough work per task to pay for the hand-off.

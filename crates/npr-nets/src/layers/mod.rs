@@ -123,13 +123,16 @@ impl Neighbourhood {
         &self.indices
     }
 
-    /// The neighbourhoods of queries `rows` only (same k and scale).
+    /// The neighbourhoods of queries `rows` only (same k and scale); all of them is this one.
     pub fn rows(&self, rows: std::ops::Range<usize>) -> Result<Self> {
         if rows.start > rows.end || rows.end > self.queries {
             candle_core::bail!(
                 "rows {rows:?} of a neighbourhood of {} queries",
                 self.queries
             );
+        }
+        if rows == (0..self.queries) {
+            return Ok(self.clone());
         }
         Self::new(
             &self.host[rows.start * self.k..rows.end * self.k],

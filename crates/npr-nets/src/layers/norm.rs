@@ -208,10 +208,7 @@ impl CustomOp3 for LayerNormOp {
                 })
             })
         })???;
-        let mut sums = vec![0f32; 2 * c];
-        for partial in &partials {
-            sums.iter_mut().zip(partial).for_each(|(s, p)| *s += p);
-        }
+        let mut sums = host::add_in_block_order(&partials, 2 * c);
         let dbeta = sums.split_off(c);
         Ok((
             x.track_op().then(|| host::tensor(dx, (n, c))).transpose()?,

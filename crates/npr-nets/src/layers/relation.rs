@@ -100,11 +100,7 @@ impl CustomOp3 for NeighbourRelation {
             .then(|| {
                 host::with_values(&grad, "neighbour relation gradient", |g| {
                     if shared {
-                        host::sum_over_row_blocks(g, c, c, |_, rows, partial| {
-                            for row in rows.chunks_exact(c) {
-                                partial.iter_mut().zip(row).for_each(|(s, v)| *s += v);
-                            }
-                        })
+                        host::column_sums(g, c)
                     } else {
                         let mut sums = vec![0f32; q * c];
                         sums.par_chunks_mut(c)
