@@ -48,5 +48,40 @@ fn flips(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, eval, flips);
+/// FID and KID at the size of one target's table cell: 2048-d Inception features of 600 renders
+/// against 600 (deterministic pseudo-random values; the cost does not depend on them).
+fn image_metrics(c: &mut Criterion) {
+    let rows = |n: usize, salt: u64| -> Vec<Vec<f32>> {
+        (0..n)
+            .map(|i| {
+                (0..2048)
+                    .map(|j| {
+                        let h = (i as u64 * 2654435761 + j as u64 * 40503 + salt) % 1000;
+                        h as f32 / 1000.0
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let x = npr_eval::Features::from_rows("x", &rows(600, 1)).unwrap();
+    let y = npr_eval::Features::from_rows("y", &rows(600, 2)).unwrap();
+    let mut group = c.benchmark_group("image_metrics");
+    group.sample_size(10);
+    group.bench_function("fid_2048d_600_vs_600", |bench| {
+        bench.iter(|| npr_eval::fid(black_box(&x), black_box(&y)).unwrap())
+    });
+    group.bench_function("kid_2048d_600_vs_600_100_subsets", |bench| {
+        bench.iter(|| {
+            npr_eval::kid(
+                black_box(&x),
+                black_box(&y),
+                &npr_eval::KidOptions::default(),
+            )
+            .unwrap()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, eval, flips, image_metrics);
 criterion_main!(benches);

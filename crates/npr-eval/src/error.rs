@@ -61,6 +61,20 @@ pub enum EvalError {
         /// Name of the template.
         template: String,
     },
+    /// A set of feature vectors that cannot be compared.
+    #[error("feature set {set}: {detail}")]
+    Features {
+        /// Name of the set.
+        set: String,
+        /// What is wrong and what is needed.
+        detail: String,
+    },
+    /// A symmetric eigen decomposition did not converge (FID's matrix square root).
+    #[error(
+        "the eigen decomposition of a feature covariance did not converge ({0}); check the \
+         features for extreme values"
+    )]
+    Eigen(String),
 }
 
 /// Result of npr-eval.

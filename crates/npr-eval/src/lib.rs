@@ -14,15 +14,26 @@
 //!   primary count) and faces whose normal points against the template's after the best global
 //!   rigid alignment — with [`FlipSummary`] to aggregate them.
 //!
-//! Depends only on npr-geom and its vector types (glam); later on rendering for image metrics.
+//! - [`fid`] and [`kid`]: the Fréchet and kernel inception distances between two sets of image
+//!   features ([`Features`], e.g. Inception pool3 vectors of renders), for targets without
+//!   pose-wise ground truth.
+//!
+//! Depends on npr-geom and its vector types (glam), and on faer for FID's matrix square root and
+//! KID's kernel matrices; the image networks that make the features live in npr-vision.
 
 mod align;
 mod error;
+mod features;
+mod fid;
 mod flips;
+mod kid;
 mod pmd;
 mod summary;
 
 pub use error::{EvalError, Result};
+pub use features::Features;
+pub use fid::{FeatureStats, fid, frechet_distance};
 pub use flips::{FlipCounter, FlipCounts, FlipReport, flipped_faces};
+pub use kid::{Kid, KidOptions, kid};
 pub use pmd::{VertexErrors, bbox_centred, pmd};
 pub use summary::{ErrorSummary, FlipSummary};
