@@ -56,6 +56,22 @@ pub enum RenderError {
         /// Number of entries given.
         got: usize,
     },
+    /// Images, features or a classifier made under another render protocol.
+    #[error(
+        "{what} was made under another render protocol: its {field} is {found}, this run's is \
+         {expected}; render again under this protocol (image metrics are only comparable \
+         between images made alike)"
+    )]
+    ProtocolMismatch {
+        /// What was made under the other protocol (a file, a cache, a classifier).
+        what: String,
+        /// The first field that differs.
+        field: &'static str,
+        /// This run's value.
+        expected: String,
+        /// The other protocol's value.
+        found: String,
+    },
     /// An argument out of its domain (an empty image, a zero supersampling factor, …).
     #[error("invalid {name}: {message}")]
     InvalidArgument {

@@ -5,7 +5,8 @@
 //! supersampled triangles with flat or smooth Lambert shading, a headlight highlight, tinted back
 //! faces (inside-out or open meshes show), an optional wireframe, per-vertex colours and a
 //! viridis [`colormap`](colormap::colormap) for error heat maps, labelled [`render_grid`]s of
-//! panels, and PNG output.
+//! panels, PNG output, and the versioned [`EvalProtocol`] that every image of the image metrics
+//! (FID, KID, classifier accuracy) is rendered under.
 //!
 //! Deterministic: the same input gives the same pixels on any number of threads, and
 //! [`write_png`] writes the same bytes for the same pixels.
@@ -20,6 +21,7 @@ mod image;
 mod normals;
 mod options;
 mod png_io;
+mod protocol;
 mod raster;
 mod view;
 
@@ -32,5 +34,6 @@ pub use grid::{Framing, GridOptions, Panel, render_grid, render_views};
 pub use image::{Image, Rgb, Rgba};
 pub use options::{BACK_FACE_COLOR, Lighting, RenderOptions, SURFACE_COLOR, Shading, Wireframe};
 pub use png_io::{read_png, write_png};
+pub use protocol::{EVAL_PROTOCOL_VERSION, EvalProtocol, IdentityFrame, ViewAngle};
 pub use raster::{Coloring, render};
 pub use view::{Orientation, View};
