@@ -11,6 +11,8 @@
 //! - [`lbs`]: rigged meshes with exact linear-blend-skinning ground truth (wolf, cow,
 //!   cheburashka)
 //! - [`characters`]: the Khronos glTF characters sampled into pose sets
+//! - [`animals`]: every identity of the shared data with ground-truth variations, the set of the
+//!   image metrics
 //! - [`anny`]: the CC0 MakeHuman body (identities, poses, low-resolution topologies, the body
 //!   benchmark); [`embedded::default_body`]: its small committed subset under `assets/body/`
 //!
@@ -22,6 +24,7 @@ mod error;
 mod naming;
 mod pose_set;
 
+pub mod animals;
 pub mod anny;
 pub mod archive;
 pub mod cache;

@@ -143,3 +143,45 @@ fn gltf_characters_sample_into_sets() {
         man.face_count()
     );
 }
+
+/// The animal set of the image metrics: every identity with its documented variation count, one
+/// face list per identity, names as given; unknown names are refused by name.
+#[test]
+fn animal_set_has_every_identity_with_its_variations() {
+    let Some(paths) = paths() else { return };
+    let set = npr_data::animals::animal_set(&paths, &[], 5).unwrap();
+    let counts: Vec<(&str, usize)> = set
+        .iter()
+        .map(|a| (a.poses.name(), a.poses.len()))
+        .collect();
+    assert_eq!(
+        counts,
+        [
+            ("horse", 58),
+            ("elephant", 58),
+            ("cat", 9),
+            ("lion", 9),
+            ("wolf", 27),
+            ("cow", 9),
+            ("cheburashka", 16),
+            ("fox", 15),
+            ("cesium-man", 5),
+        ]
+    );
+    for identity in &set {
+        assert_shares_one_face_list(&identity.poses);
+        assert!(!identity.source.is_empty());
+    }
+    let some = npr_data::animals::animal_set(&paths, &["lion".into(), "cat".into()], 5).unwrap();
+    assert_eq!(
+        some.iter().map(|a| a.poses.name()).collect::<Vec<_>>(),
+        ["cat", "lion"]
+    );
+    let message = npr_data::animals::animal_set(&paths, &["camel".into()], 5)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("camel") && message.contains("cheburashka"),
+        "{message}"
+    );
+}
