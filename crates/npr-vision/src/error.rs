@@ -36,4 +36,60 @@ pub enum VisionError {
         /// What is wrong and what is accepted.
         message: String,
     },
+    /// The converted Inception-v3 weights are not where they were looked for.
+    #[error(
+        "{}: the FID Inception-v3 weights are missing; run `cargo xtask fetch-inception` (or pass the directory it wrote to)",
+        path.display()
+    )]
+    WeightsMissing {
+        /// The safetensors file looked for.
+        path: PathBuf,
+    },
+    /// A downloaded file does not have the expected hash.
+    #[error(
+        "{}: SHA-256 is {found}, expected {expected}; delete the file and fetch it again (a partial or different download)",
+        path.display()
+    )]
+    HashMismatch {
+        /// The file.
+        path: PathBuf,
+        /// Expected hash (lowercase hex).
+        expected: String,
+        /// Hash found (lowercase hex).
+        found: String,
+    },
+    /// An external command (pip) failed or could not be started.
+    #[error("`{command}` failed: {message}")]
+    Command {
+        /// The command line.
+        command: String,
+        /// What happened and what to do.
+        message: String,
+    },
+    /// The wheel, its TorchScript archive or a weights file does not have the expected content.
+    #[error("{}: {element}: {message}", path.display())]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// The member, pickle entry or tensor concerned.
+        element: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl VisionError {
+    /// Wraps a candle error with what was being done.
+    pub(crate) fn candle(context: impl Into<String>) -> impl FnOnce(candle_core::Error) -> Self {
+        let context = context.into();
+        move |source| Self::Candle { context, source }
+    }
+
+    /// Wraps an I/O error on `path`.
+    pub(crate) fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
+        move |source| Self::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
 }
