@@ -11,6 +11,8 @@ use super::pool::Pool;
 /// `pool_features`); `224 + pool_features` channels out, size kept.
 ///
 /// Checkpoint names: `conv`, `tower.conv{,_1}`, `tower_1.conv{,_1,_2}`, `tower_2.conv`.
+///
+/// [`super::inception_c::InceptionC`] has the same four branches with other towers.
 #[derive(Clone, Debug)]
 pub(crate) struct InceptionA {
     conv: ConvLayer,
@@ -20,21 +22,40 @@ pub(crate) struct InceptionA {
 }
 
 impl InceptionA {
+    /// The four branches given: `conv`, `tower`, `tower_1`, and the 1×1 conv after the pool.
+    pub(crate) fn from_branches(
+        conv: ConvLayer,
+        tower: Tower,
+        tower_1: Tower,
+        pool_conv: ConvLayer,
+    ) -> Self {
+        Self {
+            conv,
+            tower,
+            tower_1,
+            pool_conv,
+        }
+    }
+
     pub(crate) fn new(in_channels: usize, pool_features: usize, vb: VarBuilder) -> Result<Self> {
         let same = Padding::Same;
-        Ok(Self {
-            conv: ConvLayer::new(in_channels, 64, (1, 1), 1, same, vb.pp("conv"))?,
-            tower: Tower::new(
+        Ok(Self::from_branches(
+            ConvLayer::new(in_channels, 64, (1, 1), 1, same, vb.pp("conv"))?,
+            Tower::new(
                 in_channels,
                 &[(48, (1, 1), 1, same), (64, (5, 5), 1, same)],
                 vb.pp("tower"),
             )?,
-            tower_1: Tower::new(
+            Tower::new(
                 in_channels,
-                &[(64, (1, 1), 1, same), (96, (3, 3), 1, same), (96, (3, 3), 1, same)],
+                &[
+                    (64, (1, 1), 1, same),
+                    (96, (3, 3), 1, same),
+                    (96, (3, 3), 1, same),
+                ],
                 vb.pp("tower_1"),
             )?,
-            pool_conv: ConvLayer::new(
+            ConvLayer::new(
                 in_channels,
                 pool_features,
                 (1, 1),
@@ -42,20 +63,19 @@ impl InceptionA {
                 same,
                 vb.pp("tower_2").pp("conv"),
             )?,
-        })
+        ))
     }
 }
 
 impl Module for InceptionA {
     /// `x  N by in by 35 by 35` → `N by (224 + pool_features) by 35 by 35`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let pooled = self.pool_conv.forward(&Pool::AvgSame.forward(x)?)?;
         Tensor::cat(
             &[
                 self.conv.forward(x)?,
                 self.tower.forward(x)?,
                 self.tower_1.forward(x)?,
-                pooled,
+                self.pool_conv.forward(&Pool::AvgSame.forward(x)?)?,
             ],
             1,
         )

@@ -23,7 +23,11 @@ impl InceptionB {
             conv: ConvLayer::new(in_channels, 384, (3, 3), 2, valid, vb.pp("conv"))?,
             tower: Tower::new(
                 in_channels,
-                &[(64, (1, 1), 1, same), (96, (3, 3), 1, same), (96, (3, 3), 2, valid)],
+                &[
+                    (64, (1, 1), 1, same),
+                    (96, (3, 3), 1, same),
+                    (96, (3, 3), 2, valid),
+                ],
                 vb.pp("tower"),
             )?,
         })

@@ -4,20 +4,17 @@ use candle_core::{Module, Result, Tensor};
 use candle_nn::VarBuilder;
 
 use super::conv::{ConvLayer, Padding, Tower};
-use super::pool::Pool;
+use super::inception_a::InceptionA;
 
 /// Four branches of 192 channels each, concatenated (768 out, size kept): `conv` (1×1),
 /// `tower` (1×1 → c7, 1×7 → c7, 7×1 → 192), `tower_1` (1×1 → c7, 7×1, 1×7, 7×1 → c7, 1×7 →
 /// 192), `tower_2` (3×3 average pool, `conv` 1×1).
 ///
 /// Checkpoint names: `conv`, `tower.conv{,_1,_2}`, `tower_1.conv{,_1,…,_4}`, `tower_2.conv`.
+///
+/// The branches are those of [`InceptionA`] with other towers, so it runs as one.
 #[derive(Clone, Debug)]
-pub(crate) struct InceptionC {
-    conv: ConvLayer,
-    tower: Tower,
-    tower_1: Tower,
-    pool_conv: ConvLayer,
-}
+pub(crate) struct InceptionC(InceptionA);
 
 impl InceptionC {
     /// Channels in and out.
@@ -28,14 +25,18 @@ impl InceptionC {
         let same = Padding::Same;
         let cin = Self::CHANNELS;
         let (row, col) = ((1, 7), (7, 1));
-        Ok(Self {
-            conv: ConvLayer::new(cin, 192, (1, 1), 1, same, vb.pp("conv"))?,
-            tower: Tower::new(
+        Ok(Self(InceptionA::from_branches(
+            ConvLayer::new(cin, 192, (1, 1), 1, same, vb.pp("conv"))?,
+            Tower::new(
                 cin,
-                &[(c7, (1, 1), 1, same), (c7, row, 1, same), (192, col, 1, same)],
+                &[
+                    (c7, (1, 1), 1, same),
+                    (c7, row, 1, same),
+                    (192, col, 1, same),
+                ],
                 vb.pp("tower"),
             )?,
-            tower_1: Tower::new(
+            Tower::new(
                 cin,
                 &[
                     (c7, (1, 1), 1, same),
@@ -46,23 +47,14 @@ impl InceptionC {
                 ],
                 vb.pp("tower_1"),
             )?,
-            pool_conv: ConvLayer::new(cin, 192, (1, 1), 1, same, vb.pp("tower_2").pp("conv"))?,
-        })
+            ConvLayer::new(cin, 192, (1, 1), 1, same, vb.pp("tower_2").pp("conv"))?,
+        )))
     }
 }
 
 impl Module for InceptionC {
     /// `x  N by 768 by 17 by 17` → `N by 768 by 17 by 17`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let pooled = self.pool_conv.forward(&Pool::AvgSame.forward(x)?)?;
-        Tensor::cat(
-            &[
-                self.conv.forward(x)?,
-                self.tower.forward(x)?,
-                self.tower_1.forward(x)?,
-                pooled,
-            ],
-            1,
-        )
+        self.0.forward(x)
     }
 }

@@ -31,9 +31,8 @@ impl InceptionE {
     /// `pool`: [`Pool::AvgSame`] in `mixed_9`, [`Pool::MaxSame`] in `mixed_10`.
     pub(crate) fn new(in_channels: usize, pool: Pool, vb: VarBuilder) -> Result<Self> {
         let same = Padding::Same;
-        let conv = |cin, cout, kernel, name: &str| {
-            ConvLayer::new(cin, cout, kernel, 1, same, vb.pp(name))
-        };
+        let conv =
+            |cin, cout, kernel, name: &str| ConvLayer::new(cin, cout, kernel, 1, same, vb.pp(name));
         let split = |prefix: &str| -> Result<[ConvLayer; 2]> {
             Ok([
                 conv(384, 384, (1, 3), &format!("{prefix}mixed_conv"))?,

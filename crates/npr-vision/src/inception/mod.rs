@@ -96,8 +96,8 @@ impl InceptionV3 {
                 path.display()
             )
         };
-        let tensors = candle_core::safetensors::load(path, device)
-            .map_err(VisionError::candle(context()))?;
+        let tensors =
+            candle_core::safetensors::load(path, device).map_err(VisionError::candle(context()))?;
         Self::new(VarBuilder::from_tensors(tensors, DType::F32, device))
             .map_err(VisionError::candle(context()))
     }
@@ -151,7 +151,10 @@ impl Module for InceptionV3 {
         let n = preprocess::INPUT_SIZE;
         let (batch, c, h, w) = x.dims4()?;
         if (c, h, w) != (3, n, n) {
-            candle_core::bail!("Inception-v3 input must be N by 3 by {n} by {n}, got {:?}", x.dims());
+            candle_core::bail!(
+                "Inception-v3 input must be N by 3 by {n} by {n}, got {:?}",
+                x.dims()
+            );
         }
         let mut x = self.stem.forward(x)?;
         for block in &self.mixed_a {
@@ -185,7 +188,10 @@ mod tests {
         let scalars: usize = vars.values().map(|v| v.elem_count()).sum();
         assert_eq!(scalars, weights::PARAMETER_COUNT);
         assert!(vars.contains_key("mixed_10.tower_1_mixed_conv_1.var"));
-        assert_eq!(vars["mixed_4.tower_1.conv_4.weight"].dims(), &[192, 128, 1, 7]);
+        assert_eq!(
+            vars["mixed_4.tower_1.conv_4.weight"].dims(),
+            &[192, 128, 1, 7]
+        );
     }
 
     #[test]

@@ -90,8 +90,14 @@ mod tests {
 
     #[test]
     fn stride_2_halves() -> Result<()> {
-        assert_eq!(Pool::MaxStride2.forward(&grid(35, 35)?)?.dims(), &[1, 1, 17, 17]);
-        assert_eq!(Pool::MaxStride2.forward(&grid(147, 147)?)?.dims(), &[1, 1, 73, 73]);
+        assert_eq!(
+            Pool::MaxStride2.forward(&grid(35, 35)?)?.dims(),
+            &[1, 1, 17, 17]
+        );
+        assert_eq!(
+            Pool::MaxStride2.forward(&grid(147, 147)?)?.dims(),
+            &[1, 1, 73, 73]
+        );
         Ok(())
     }
 }

@@ -7,7 +7,9 @@
 //! puts output pixel `j` on input coordinate `j · in / out`: the top-left-aligned bilinear
 //! resize of TensorFlow 1's `resize_bilinear`, the one the original FID graph was fed with.
 //! The grid and the weights are computed in f32 in the order PyTorch's CPU kernels use, so the
-//! resized values agree with PyTorch's to float rounding (tests/inception.rs).
+//! resized values agree with PyTorch's to float rounding: 1.3e-5 at most in the model's
+//! [−1, 1] input on the test images (PyTorch's vectorized `linspace` rounds some grid points
+//! differently), tests/inception.rs.
 
 use candle_core::{Device, Tensor};
 use npr_render::Image;
@@ -131,7 +133,10 @@ mod tests {
             for (j, t) in taps(out, inp).iter().enumerate() {
                 let want = (j as f64 * inp as f64 / out as f64).min((inp - 1) as f64);
                 let got = t.lo as f64 + f64::from(t.frac);
-                assert!((got - want).abs() < 1e-3, "{out} {inp} {j}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() < 1e-3,
+                    "{out} {inp} {j}: {got} vs {want}"
+                );
                 assert!(t.hi == t.lo + 1 && t.lo < inp);
             }
         }
