@@ -1,7 +1,10 @@
 //! The convolution layer of the FID Inception-v3: conv (no bias) → batch norm → ReLU.
 
-use candle_core::{Module, Result, Tensor};
+use std::sync::Arc;
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Module, Result, Shape, Tensor};
 use candle_nn::VarBuilder;
+use rayon::prelude::*;
 
 /// Batch-norm epsilon of the TensorFlow graph (PyTorch's default would be 1e-5).
 const BN_EPS: f64 = 1e-3;
@@ -24,6 +27,9 @@ pub(crate) enum Padding {
 /// bias; this rounds differently from PyTorch's separate batch norm by about 1e-7 relative.
 ///
 /// Checkpoint names: `weight` (`out by in by kh by kw`), `beta`, `mean`, `var` (`out`).
+///
+/// On the CPU the layer runs as one fused op ([`ConvBiasRelu`]); other devices take candle's
+/// `conv2d`, bias add and ReLU.
 #[derive(Clone, Debug)]
 pub(crate) struct ConvLayer {
     weight: Tensor,
@@ -32,6 +38,7 @@ pub(crate) struct ConvLayer {
     stride: usize,
     /// Rows, columns.
     padding: (usize, usize),
+    fused: ConvBiasRelu,
 }
 
 impl ConvLayer {
@@ -55,11 +62,21 @@ impl ConvLayer {
             Padding::Valid => (0, 0),
             Padding::Same => (kernel.0 / 2, kernel.1 / 2),
         };
+        let fused = ConvBiasRelu {
+            weight: Arc::new(weight.flatten_all()?.to_vec1()?),
+            bias: Arc::new(bias.flatten_all()?.to_vec1()?),
+            out_channels,
+            in_channels,
+            kernel,
+            stride,
+            padding,
+        };
         Ok(Self {
             weight,
             bias,
             stride,
             padding,
+            fused,
         })
     }
 }
@@ -67,6 +84,16 @@ impl ConvLayer {
 impl Module for ConvLayer {
     /// `x  N by in by H by W` → `N by out by H' by W'`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        if x.device().is_cpu() && x.dtype() == candle_core::DType::F32 {
+            return x.contiguous()?.apply_op1_no_bwd(&self.fused);
+        }
+        self.forward_composite(x)
+    }
+}
+
+impl ConvLayer {
+    /// The layer from candle's own ops (other devices and dtypes; the fused op's reference).
+    fn forward_composite(&self, x: &Tensor) -> Result<Tensor> {
         let (rows, cols) = self.padding;
         let y = if rows == cols {
             x.conv2d(&self.weight, rows, self.stride, 1, 1)?
@@ -77,6 +104,107 @@ impl Module for ConvLayer {
                 .conv2d(&self.weight, 0, self.stride, 1, 1)?
         };
         y.broadcast_add(&self.bias)?.relu()
+    }
+}
+
+/// `relu(conv(x) + b)` for f32 on the CPU, inference only: per image one matrix product
+/// `Y = W · cols(x)` (faer, both cores) with `W  out by in·kh·kw` and the im2col buffer
+/// `cols  in·kh·kw by H'·W'` (the image itself for 1×1 stride-1 kernels), written straight into
+/// the NCHW output, then the bias and ReLU in place.
+///
+/// Why not candle's `conv2d`: its CPU path transposes the input to NHWC and runs a 512-pixel
+/// tile product at a time, single-threaded outside the products; a profile of the Inception
+/// forward showed more time there than in the products themselves.
+#[derive(Clone, Debug)]
+struct ConvBiasRelu {
+    /// `out by in·kh·kw`, row-major (PyTorch's `out by in by kh by kw` flattened).
+    weight: Arc<Vec<f32>>,
+    /// `out`.
+    bias: Arc<Vec<f32>>,
+    out_channels: usize,
+    in_channels: usize,
+    kernel: (usize, usize),
+    stride: usize,
+    padding: (usize, usize),
+}
+
+impl CustomOp1 for ConvBiasRelu {
+    fn name(&self) -> &'static str {
+        "inception-conv-bias-relu"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let CpuStorage::F32(data) = storage else {
+            candle_core::bail!("{}: f32 input expected", self.name())
+        };
+        let Some((start, end)) = layout.contiguous_offsets() else {
+            candle_core::bail!("{}: contiguous input expected", self.name())
+        };
+        let x = &data[start..end];
+        let (n, c, h, w) = layout.shape().dims4()?;
+        if c != self.in_channels {
+            candle_core::bail!(
+                "{}: {c} input channels, expected {}",
+                self.name(),
+                self.in_channels
+            )
+        }
+        let ((kh, kw), (ph, pw), s) = (self.kernel, self.padding, self.stride);
+        let (ho, wo) = ((h + 2 * ph - kh) / s + 1, (w + 2 * pw - kw) / s + 1);
+        let (k, pixels) = (c * kh * kw, ho * wo);
+        let direct = kh == 1 && kw == 1 && s == 1 && ph == 0 && pw == 0;
+        let mut out = vec![0f32; n * self.out_channels * pixels];
+        let mut cols = if direct {
+            Vec::new()
+        } else {
+            vec![0f32; k * pixels]
+        };
+        for (b, y) in out.chunks_mut(self.out_channels * pixels).enumerate() {
+            let image = &x[b * c * h * w..(b + 1) * c * h * w];
+            if !direct {
+                cols.par_chunks_mut(pixels)
+                    .enumerate()
+                    .for_each(|(r, row)| {
+                        let (ci, ki, kj) = (r / (kh * kw), (r / kw) % kh, r % kw);
+                        let plane = &image[ci * h * w..(ci + 1) * h * w];
+                        for oy in 0..ho {
+                            let iy = (oy * s + ki) as isize - ph as isize;
+                            let dst = &mut row[oy * wo..(oy + 1) * wo];
+                            if iy < 0 || iy >= h as isize {
+                                dst.fill(0.0);
+                                continue;
+                            }
+                            let src = &plane[iy as usize * w..(iy as usize + 1) * w];
+                            for (ox, v) in dst.iter_mut().enumerate() {
+                                let ix = (ox * s + kj) as isize - pw as isize;
+                                *v = if ix < 0 || ix >= w as isize {
+                                    0.0
+                                } else {
+                                    src[ix as usize]
+                                };
+                            }
+                        }
+                    });
+            }
+            let columns = if direct { image } else { &cols };
+            faer::linalg::matmul::matmul(
+                faer::MatMut::from_row_major_slice_mut(y, self.out_channels, pixels),
+                faer::Accum::Replace,
+                faer::MatRef::from_row_major_slice(&self.weight, self.out_channels, k),
+                faer::MatRef::from_row_major_slice(columns, k, pixels),
+                1.0,
+                faer::Par::rayon(0),
+            );
+            y.par_chunks_mut(pixels)
+                .zip(self.bias.par_iter())
+                .for_each(|(channel, &bias)| {
+                    channel.iter_mut().for_each(|v| *v = (*v + bias).max(0.0));
+                });
+        }
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((n, self.out_channels, ho, wo)),
+        ))
     }
 }
 
@@ -125,6 +253,49 @@ impl Module for Tower {
 mod tests {
     use super::*;
     use candle_core::{DType, Device};
+
+    /// The fused CPU op against candle's conv2d + bias + ReLU, for every kernel shape, stride
+    /// and padding of the network, with random weights and inputs of both signs.
+    #[test]
+    fn fused_op_matches_candles_convolution() -> Result<()> {
+        let dev = Device::Cpu;
+        let varmap = candle_nn::VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+        let x = Tensor::randn(0f32, 1.0, (2, 5, 13, 11), &dev)?;
+        for (i, (kernel, stride, padding)) in [
+            ((1, 1), 1, Padding::Valid),
+            ((3, 3), 1, Padding::Valid),
+            ((3, 3), 2, Padding::Valid),
+            ((3, 3), 1, Padding::Same),
+            ((5, 5), 1, Padding::Same),
+            ((1, 7), 1, Padding::Same),
+            ((7, 1), 1, Padding::Same),
+            ((1, 3), 1, Padding::Same),
+            ((3, 1), 1, Padding::Same),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            // The first construction creates the variables; the statistics are then given a
+            // spread (so the folded bias is not zero) and the layer is built again to fold them.
+            ConvLayer::new(5, 7, kernel, stride, padding, vb.pp(format!("l{i}")))?;
+            for (name, value) in [("beta", 0.3f32), ("mean", -0.2), ("var", 0.5)] {
+                let var = varmap.data().lock().unwrap()[&format!("l{i}.{name}")].clone();
+                var.set(&Tensor::randn(value, 0.1, 7, &dev)?.abs()?)?;
+            }
+            let layer = ConvLayer::new(5, 7, kernel, stride, padding, vb.pp(format!("l{i}")))?;
+            let fused = layer.forward(&x)?;
+            let composite = layer.forward_composite(&x)?;
+            assert_eq!(fused.dims(), composite.dims(), "{kernel:?} stride {stride}");
+            let diff = (fused - &composite)?.abs()?.max_all()?.to_scalar::<f32>()?;
+            let scale = composite.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(
+                scale > 0.0 && diff <= 1e-5 * scale,
+                "{kernel:?}: {diff} of {scale}"
+            );
+        }
+        Ok(())
+    }
 
     #[test]
     fn asymmetric_and_strided_shapes() -> Result<()> {
