@@ -36,4 +36,115 @@ pub enum VisionError {
         /// What is wrong and what is accepted.
         message: String,
     },
+    /// A training or evaluation set without images.
+    #[error("the {set} set is empty; give it at least one image")]
+    EmptySet {
+        /// Which set (`train`, `evaluation`).
+        set: &'static str,
+    },
+    /// Images and labels of a set differ in number.
+    #[error("the {set} set has {images} images but {labels} labels; give one label per image")]
+    LabelCount {
+        /// Which set.
+        set: &'static str,
+        /// Number of images.
+        images: usize,
+        /// Number of labels.
+        labels: usize,
+    },
+    /// A label is not the index of a class.
+    #[error(
+        "the {set} set's image {index} has label {label}, but there are only {classes} classes (labels 0..{classes}); fix the label or add the class name"
+    )]
+    LabelOutOfRange {
+        /// Which set.
+        set: &'static str,
+        /// The image.
+        index: usize,
+        /// Its label.
+        label: usize,
+        /// Number of classes.
+        classes: usize,
+    },
+    /// A weights file does not hold the tensors of the network its folder's JSON describes.
+    #[error(
+        "{}: the weights do not match the network of the folder's configuration (missing {missing:?}, unexpected {unexpected:?}, other shape {mismatched:?}); the folder was written for another configuration: train again or use the JSON that came with these weights",
+        path.display()
+    )]
+    WeightsMismatch {
+        /// The safetensors file.
+        path: PathBuf,
+        /// Tensors the network needs and the file lacks.
+        missing: Vec<String>,
+        /// Tensors the file has and the network does not.
+        unexpected: Vec<String>,
+        /// Tensors stored with another shape (`name: expected …, found …`).
+        mismatched: Vec<String>,
+    },
+    /// A JSON file could not be read or written, or holds something else.
+    #[error("{}: {source}; the file is not a valid npr-vision file (rewrite it with npr-vision)", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// serde_json's error.
+        source: serde_json::Error,
+    },
+    /// A folder written by another version or for another purpose.
+    #[error("{}: {message}", path.display())]
+    UnsupportedFolder {
+        /// The folder.
+        path: PathBuf,
+        /// What differs and what to do.
+        message: String,
+    },
+    /// A checkpoint folder left by a training run with other data, configuration or options.
+    #[error(
+        "{}: the checkpoint belongs to another training run ({what} differs); delete the folder to start over, or pass the run's own data and options to resume it",
+        path.display()
+    )]
+    CheckpointMismatch {
+        /// The checkpoint folder.
+        path: PathBuf,
+        /// What differs.
+        what: String,
+    },
+    /// A classifier used with renders of another protocol.
+    #[error(
+        "the classifier was trained on renders of protocol {trained} but is asked to judge renders of protocol {requested}; train a classifier for this protocol"
+    )]
+    ProtocolMismatch {
+        /// The classifier's protocol.
+        trained: String,
+        /// The caller's.
+        requested: String,
+    },
+    /// Training stopped by its progress callback.
+    #[error(
+        "training stopped by the caller after {epochs_done} complete epochs; the last checkpoint is in {}, run the training again with it to resume",
+        checkpoint.display()
+    )]
+    Interrupted {
+        /// Epochs in the checkpoint.
+        epochs_done: usize,
+        /// The checkpoint folder.
+        checkpoint: PathBuf,
+    },
+    /// The optimizer or an atomic folder write of npr-nets failed.
+    #[error("{context}: {source}")]
+    Nets {
+        /// What was being done.
+        context: String,
+        /// npr-nets' error.
+        source: npr_nets::NetsError,
+    },
+}
+
+/// The errors of npr-nets' atomic folder writes, for [`npr_nets::write_dir_atomically`].
+impl From<npr_nets::NetsError> for VisionError {
+    fn from(source: npr_nets::NetsError) -> Self {
+        Self::Nets {
+            context: "writing a folder atomically".into(),
+            source,
+        }
+    }
 }

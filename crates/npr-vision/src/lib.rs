@@ -12,3 +12,9 @@
 mod error;
 
 pub use error::{Result, VisionError};
+
+pub mod classifier;
+pub mod resnet;
+
+pub use classifier::{Classifier, train_classifier};
+pub use resnet::{ResNet18, ResNet18Config, Stem};
