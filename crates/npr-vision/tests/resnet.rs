@@ -94,3 +94,78 @@ fn convolution_matches_candle() {
         }
     }
 }
+
+/// `Σ_i ⟨∂L/∂θ_i, v_i⟩` by backprop against the central difference `(L(θ + εv) − L(θ − εv)) / 2ε`
+/// along a fixed direction `v` over every parameter and the input, in train mode.
+fn check_directional_derivative(varmap: &VarMap, x: &Var, loss: impl Fn(&Tensor) -> Tensor) {
+    let mut vars: Vec<Var> = varmap
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(name, _)| !name.contains("running"))
+        .map(|(_, v)| v.clone())
+        .collect();
+    vars.push(x.clone());
+    let directions: Vec<Tensor> = vars
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let d = v.elem_count();
+            let values = (0..d)
+                .map(|j| ((j as u64 * 40_503 + i as u64 * 7919) % 2001) as f32 / 1000.0 - 1.0)
+                .collect::<Vec<_>>();
+            Tensor::from_vec(values, v.shape(), &Device::Cpu).unwrap()
+        })
+        .collect();
+    let grads = loss(x.as_tensor()).backward().unwrap();
+    let analytic: f32 = vars
+        .iter()
+        .zip(&directions)
+        .map(|(v, d)| {
+            let g = grads.get(v.as_tensor()).expect("every parameter gets a gradient");
+            (g * d).unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap()
+        })
+        .sum();
+    let originals: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().copy().unwrap()).collect();
+    let eps = 1e-2;
+    let shifted = |sign: f64| -> f32 {
+        for ((v, w), d) in vars.iter().zip(&originals).zip(&directions) {
+            v.set(&(w + (d * (sign * eps)).unwrap()).unwrap()).unwrap();
+        }
+        loss(x.as_tensor()).to_scalar::<f32>().unwrap()
+    };
+    let numeric = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps as f32);
+    for (v, w) in vars.iter().zip(&originals) {
+        v.set(w).unwrap();
+    }
+    let error = (analytic - numeric).abs() / analytic.abs().max(1.0);
+    assert!(error < 2e-2, "backprop {analytic}, finite difference {numeric}");
+}
+
+/// A projection block (stride 2, width change) and a whole tiny network (ImageNet stem with its
+/// max pool, cross-entropy) have the gradients of their finite differences.
+#[test]
+fn gradients_match_finite_differences() {
+    let varmap = VarMap::new();
+    let block = BasicBlock::new(3, 4, 2, seeded(&varmap, 5)).unwrap();
+    let x = Var::from_tensor(&input((2, 3, 7, 7), 3)).unwrap();
+    let probe = input((2, 4, 4, 4), 9);
+    check_directional_derivative(&varmap, &x, |x| {
+        (block.forward_t(x, true).unwrap() * &probe).unwrap().sum_all().unwrap()
+    });
+
+    let varmap = VarMap::new();
+    let config = ResNet18Config {
+        classes: 3,
+        input_size: 20,
+        base_width: 4,
+        stem: Stem::ImageNet,
+    };
+    let net = ResNet18::new(config, seeded(&varmap, 6)).unwrap();
+    let x = Var::from_tensor(&input((4, 3, 20, 20), 8)).unwrap();
+    let labels = Tensor::new(&[0u32, 1, 2, 1], &Device::Cpu).unwrap();
+    check_directional_derivative(&varmap, &x, |x| {
+        candle_nn::loss::cross_entropy(&net.forward_t(x, true).unwrap(), &labels).unwrap()
+    });
+}
