@@ -34,7 +34,9 @@ fn bench(c: &mut Criterion) {
     };
     let (x, y) = batch(64);
     let mut group = c.benchmark_group("resnet18_64px");
-    group.sample_size(10).measurement_time(Duration::from_secs(20));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(20));
     group.bench_function("train_step_batch64", |b| {
         b.iter(|| {
             let logits = net.forward_t(&x, true).unwrap();

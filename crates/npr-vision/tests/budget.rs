@@ -47,7 +47,10 @@ fn ten_thousand_renders_fit_thirty_minutes() {
     train_classifier(
         &data,
         ResNet18Config::new(classes),
-        &TrainOptions { epochs: 1, ..options.clone() },
+        &TrainOptions {
+            epochs: 1,
+            ..options.clone()
+        },
         serde_json::Value::Null,
         &root.path().join("checkpoint"),
         |_| {
@@ -67,5 +70,8 @@ fn ten_thousand_renders_fit_thirty_minutes() {
         "per step: {per_step_wall:.2} s wall, {per_step_cpu:.2} s CPU; 10,000 images × {} epochs ({total_steps} steps): {projected_wall:.1} min at this load, {projected_two_cores:.1} min of two cores' CPU time",
         options.epochs
     );
-    assert!(projected_two_cores <= 30.0, "{projected_two_cores:.1} min > 30 min");
+    assert!(
+        projected_two_cores <= 30.0,
+        "{projected_two_cores:.1} min > 30 min"
+    );
 }

@@ -22,7 +22,10 @@ fn shapes(count: usize, seed: u64) -> (Vec<Image>, Vec<usize>) {
         let class = i % 3;
         let mut image = Image::filled(48, 48, [255, 255, 255, 255]).unwrap();
         let r = rng.random_range(8.0f32..14.0);
-        let (cx, cy) = (rng.random_range(18.0f32..30.0), rng.random_range(18.0f32..30.0));
+        let (cx, cy) = (
+            rng.random_range(18.0f32..30.0),
+            rng.random_range(18.0f32..30.0),
+        );
         for y in 0..48 {
             for x in 0..48 {
                 let (dx, dy) = ((x as f32 - cx).abs(), (y as f32 - cy).abs());
@@ -101,8 +104,15 @@ impl Sets {
 }
 
 fn train(sets: &Sets, epochs: usize, checkpoint: &Path) -> Classifier {
-    train_classifier(&sets.data(), small_config(), &options(epochs), json!({"side": 48}), checkpoint, continue_always)
-        .unwrap()
+    train_classifier(
+        &sets.data(),
+        small_config(),
+        &options(epochs),
+        json!({"side": 48}),
+        checkpoint,
+        continue_always,
+    )
+    .unwrap()
 }
 
 /// Three shapes at random positions and sizes: ≥ 95 % on held-out images in a few seconds; the
@@ -138,7 +148,10 @@ fn learns_shapes_and_round_trips() {
     assert_eq!(epochs.len(), 12);
     let (images, labels) = &sets.validation;
     let accuracy = classifier.accuracy(images, labels).unwrap();
-    assert!(accuracy >= 0.95, "validation accuracy {accuracy}, epochs {epochs:?}");
+    assert!(
+        accuracy >= 0.95,
+        "validation accuracy {accuracy}, epochs {epochs:?}"
+    );
     assert_eq!(classifier.info().validation_accuracy, Some(accuracy));
     assert!(epochs[11].loss < epochs[0].loss, "{epochs:?}");
 
@@ -146,8 +159,14 @@ fn learns_shapes_and_round_trips() {
     classifier.save(&dir).unwrap();
     let loaded = Classifier::load(&dir).unwrap();
     assert_eq!(loaded.info(), classifier.info());
-    assert_eq!(loaded.probabilities(images).unwrap(), classifier.probabilities(images).unwrap());
-    assert_eq!(loaded.predict(images).unwrap(), classifier.predict(images).unwrap());
+    assert_eq!(
+        loaded.probabilities(images).unwrap(),
+        classifier.probabilities(images).unwrap()
+    );
+    assert_eq!(
+        loaded.predict(images).unwrap(),
+        classifier.predict(images).unwrap()
+    );
     loaded.check_protocol(&json!({"side": 48})).unwrap();
     assert!(matches!(
         loaded.check_protocol(&json!({"side": 64})),
@@ -165,29 +184,63 @@ fn resume_is_exact() {
     let straight = train(&sets, 3, &root.path().join("straight"));
 
     let resumed_dir = root.path().join("resumed");
-    let stopped = train_classifier(&sets.data(), small_config(), &options(3), json!({"side": 48}), &resumed_dir, |p| {
-        match p {
-            Progress::Step { epoch: 1, step: 1, .. } => ControlFlow::Break(()),
+    let stopped = train_classifier(
+        &sets.data(),
+        small_config(),
+        &options(3),
+        json!({"side": 48}),
+        &resumed_dir,
+        |p| match p {
+            Progress::Step {
+                epoch: 1, step: 1, ..
+            } => ControlFlow::Break(()),
             _ => ControlFlow::Continue(()),
-        }
-    });
+        },
+    );
     assert!(
-        matches!(stopped, Err(VisionError::Interrupted { epochs_done: 1, .. })),
+        matches!(
+            stopped,
+            Err(VisionError::Interrupted { epochs_done: 1, .. })
+        ),
         "{stopped:?}"
     );
     let resumed = train(&sets, 3, &resumed_dir);
     let again = train(&sets, 3, &resumed_dir);
-    for (classifier, name) in [(&straight, "straight"), (&resumed, "resumed"), (&again, "again")] {
-        classifier.save(&root.path().join(format!("out-{name}"))).unwrap();
+    for (classifier, name) in [
+        (&straight, "straight"),
+        (&resumed, "resumed"),
+        (&again, "again"),
+    ] {
+        classifier
+            .save(&root.path().join(format!("out-{name}")))
+            .unwrap();
     }
-    let weights = |name: &str| std::fs::read(root.path().join(format!("out-{name}/model.safetensors"))).unwrap();
-    assert!(weights("straight") == weights("resumed"), "resumed weights differ");
-    assert!(weights("straight") == weights("again"), "finished checkpoint not reused");
+    let weights = |name: &str| {
+        std::fs::read(root.path().join(format!("out-{name}/model.safetensors"))).unwrap()
+    };
+    assert!(
+        weights("straight") == weights("resumed"),
+        "resumed weights differ"
+    );
+    assert!(
+        weights("straight") == weights("again"),
+        "finished checkpoint not reused"
+    );
     assert_eq!(straight.info(), resumed.info());
 
     // Another run's options: the checkpoint is refused, not silently mixed.
-    let other = train_classifier(&sets.data(), small_config(), &options(4), json!(null), &resumed_dir, continue_always);
-    assert!(matches!(other, Err(VisionError::CheckpointMismatch { .. })), "{other:?}");
+    let other = train_classifier(
+        &sets.data(),
+        small_config(),
+        &options(4),
+        json!(null),
+        &resumed_dir,
+        continue_always,
+    );
+    assert!(
+        matches!(other, Err(VisionError::CheckpointMismatch { .. })),
+        "{other:?}"
+    );
 }
 
 /// An empty set, a label count that differs from the image count, a label ≥ classes, and a
@@ -197,8 +250,15 @@ fn refuses_bad_inputs() {
     let sets = Sets::new(6, 3);
     let root = tempfile::tempdir().unwrap();
     let run = |data: TrainingData<'_>| {
-        train_classifier(&data, small_config(), &options(1), json!(null), &root.path().join("c"), continue_always)
-            .unwrap_err()
+        train_classifier(
+            &data,
+            small_config(),
+            &options(1),
+            json!(null),
+            &root.path().join("c"),
+            continue_always,
+        )
+        .unwrap_err()
     };
     let mut data = sets.data();
     data.train.images = &[];
@@ -208,20 +268,35 @@ fn refuses_bad_inputs() {
     data.train.labels = &sets.train.1[..5];
     assert!(matches!(
         run(data),
-        VisionError::LabelCount { set: "train", images: 6, labels: 5 }
+        VisionError::LabelCount {
+            set: "train",
+            images: 6,
+            labels: 5
+        }
     ));
     let bad_labels = vec![0, 1, 3];
     let mut data = sets.data();
     data.validation.labels = &bad_labels;
     let err = run(data);
     assert!(
-        matches!(err, VisionError::LabelOutOfRange { set: "validation", index: 2, label: 3, classes: 3 }),
+        matches!(
+            err,
+            VisionError::LabelOutOfRange {
+                set: "validation",
+                index: 2,
+                label: 3,
+                classes: 3
+            }
+        ),
         "{err}"
     );
 
     let classifier = train(&sets, 1, &root.path().join("ok"));
     let (images, labels) = &sets.validation;
-    assert!(matches!(classifier.accuracy(&[], &[]), Err(VisionError::EmptySet { .. })));
+    assert!(matches!(
+        classifier.accuracy(&[], &[]),
+        Err(VisionError::EmptySet { .. })
+    ));
     assert!(matches!(
         classifier.accuracy(images, &labels[..2]),
         Err(VisionError::LabelCount { .. })
@@ -232,10 +307,22 @@ fn refuses_bad_inputs() {
     classifier.save(&dir).unwrap();
     let json_path = dir.join("classifier.json");
     let text = std::fs::read_to_string(&json_path).unwrap();
-    std::fs::write(&json_path, text.replace("\"base_width\": 8", "\"base_width\": 16")).unwrap();
+    std::fs::write(
+        &json_path,
+        text.replace("\"base_width\": 8", "\"base_width\": 16"),
+    )
+    .unwrap();
     match Classifier::load(&dir) {
-        Err(VisionError::WeightsMismatch { mismatched, missing, unexpected, .. }) => {
-            assert!(mismatched.iter().any(|m| m.starts_with("conv1.weight")), "{mismatched:?}");
+        Err(VisionError::WeightsMismatch {
+            mismatched,
+            missing,
+            unexpected,
+            ..
+        }) => {
+            assert!(
+                mismatched.iter().any(|m| m.starts_with("conv1.weight")),
+                "{mismatched:?}"
+            );
             assert!(missing.is_empty() && unexpected.is_empty());
         }
         other => panic!("expected a weights mismatch, got {other:?}"),

@@ -4,7 +4,7 @@
 use candle_core::{DType, Device, Module, ModuleT, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
 use npr_nets::SeededInit;
-use npr_vision::resnet::{BasicBlock, Conv};
+use npr_vision::resnet::{BasicBlock, Conv, max_pool_3x3_s2};
 use npr_vision::{ResNet18, ResNet18Config, Stem};
 
 #[global_allocator]
@@ -23,7 +23,16 @@ fn input(shape: (usize, usize, usize, usize), seed: u64) -> Tensor {
 }
 
 fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar().unwrap()
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar()
+        .unwrap()
 }
 
 /// Logits `N by C` for both stems, in train and evaluation mode, at the default side and an odd one.
@@ -41,7 +50,11 @@ fn output_shapes() {
             let net = ResNet18::new(config, seeded(&varmap, 1)).unwrap();
             let x = input((3, 3, size, size), 7);
             for train in [true, false] {
-                assert_eq!(net.forward_t(&x, train).unwrap().dims(), [3, 5], "{stem:?} {size} {train}");
+                assert_eq!(
+                    net.forward_t(&x, train).unwrap().dims(),
+                    [3, 5],
+                    "{stem:?} {size} {train}"
+                );
             }
         }
     }
@@ -58,7 +71,11 @@ fn imagenet_parameter_count() {
         base_width: 64,
         stem: Stem::ImageNet,
     };
-    ResNet18::new(config, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu)).unwrap();
+    ResNet18::new(
+        config,
+        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+    )
+    .unwrap();
     let data = varmap.data().lock().unwrap();
     let parameters: usize = data
         .iter()
@@ -86,86 +103,149 @@ fn convolution_matches_candle() {
         assert_eq!(ours.dims(), theirs.dims());
         assert!(max_abs_diff(&ours, &theirs) < 1e-5, "k {k} stride {stride}");
         let probe = input(ours.dims4().unwrap(), 11);
-        let g_ours = (&ours * &probe).unwrap().sum_all().unwrap().backward().unwrap();
-        let g_theirs = (&theirs * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+        let g_ours = (&ours * &probe)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let g_theirs = (&theirs * &probe)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
         for t in [x.as_tensor(), &weight] {
             let (a, b) = (g_ours.get(t).unwrap(), g_theirs.get(t).unwrap());
-            assert!(max_abs_diff(a, b) < 1e-4, "k {k} stride {stride}: {}", max_abs_diff(a, b));
+            assert!(
+                max_abs_diff(a, b) < 1e-4,
+                "k {k} stride {stride}: {}",
+                max_abs_diff(a, b)
+            );
         }
     }
 }
 
-/// `Σ_i ⟨∂L/∂θ_i, v_i⟩` by backprop against the central difference `(L(θ + εv) − L(θ − εv)) / 2ε`
-/// along a fixed direction `v` over every parameter and the input, in train mode.
-fn check_directional_derivative(varmap: &VarMap, x: &Var, loss: impl Fn(&Tensor) -> Tensor) {
-    let mut vars: Vec<Var> = varmap
+/// For every parameter and the input θ_i, `⟨∂L/∂θ_i, v_i⟩` by backprop against the central
+/// difference `(L(θ_i + εv_i) − L(θ_i − εv_i)) / 2ε` along a fixed direction `v_i`, in train mode.
+fn check_directional_derivatives(varmap: &VarMap, x: &Var, loss: impl Fn(&Tensor) -> Tensor) {
+    let mut vars: Vec<(String, Var)> = varmap
         .data()
         .lock()
         .unwrap()
         .iter()
         .filter(|(name, _)| !name.contains("running"))
-        .map(|(_, v)| v.clone())
+        .map(|(name, v)| (name.clone(), v.clone()))
         .collect();
-    vars.push(x.clone());
-    let directions: Vec<Tensor> = vars
-        .iter()
-        .enumerate()
-        .map(|(i, v)| {
-            let d = v.elem_count();
-            let values = (0..d)
-                .map(|j| ((j as u64 * 40_503 + i as u64 * 7919) % 2001) as f32 / 1000.0 - 1.0)
-                .collect::<Vec<_>>();
-            Tensor::from_vec(values, v.shape(), &Device::Cpu).unwrap()
-        })
-        .collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars.push(("input".into(), x.clone()));
     let grads = loss(x.as_tensor()).backward().unwrap();
-    let analytic: f32 = vars
-        .iter()
-        .zip(&directions)
-        .map(|(v, d)| {
-            let g = grads.get(v.as_tensor()).expect("every parameter gets a gradient");
-            (g * d).unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap()
-        })
-        .sum();
-    let originals: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().copy().unwrap()).collect();
-    let eps = 1e-2;
-    let shifted = |sign: f64| -> f32 {
-        for ((v, w), d) in vars.iter().zip(&originals).zip(&directions) {
-            v.set(&(w + (d * (sign * eps)).unwrap()).unwrap()).unwrap();
-        }
-        loss(x.as_tensor()).to_scalar::<f32>().unwrap()
-    };
-    let numeric = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps as f32);
-    for (v, w) in vars.iter().zip(&originals) {
-        v.set(w).unwrap();
+    let eps = 1e-3;
+    for (i, (name, var)) in vars.iter().enumerate() {
+        let values = (0..var.elem_count())
+            .map(|j| ((j as u64 * 40_503 + i as u64 * 7919) % 2001) as f32 / 1000.0 - 1.0)
+            .collect::<Vec<_>>();
+        let direction = Tensor::from_vec(values, var.shape(), &Device::Cpu).unwrap();
+        let g = grads
+            .get(var.as_tensor())
+            .expect("every parameter gets a gradient");
+        let analytic = (g * &direction)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        let original = var.as_tensor().copy().unwrap();
+        let mut at = |sign: f64| {
+            var.set(&(&original + (&direction * (sign * eps)).unwrap()).unwrap())
+                .unwrap();
+            loss(x.as_tensor()).to_scalar::<f32>().unwrap()
+        };
+        let numeric = (at(1.0) - at(-1.0)) / (2.0 * eps as f32);
+        var.set(&original).unwrap();
+        assert!(
+            (analytic - numeric).abs() <= 5e-2 * analytic.abs() + 1e-2,
+            "{name}: backprop {analytic}, finite difference {numeric}"
+        );
     }
-    let error = (analytic - numeric).abs() / analytic.abs().max(1.0);
-    assert!(error < 2e-2, "backprop {analytic}, finite difference {numeric}");
 }
 
-/// A projection block (stride 2, width change) and a whole tiny network (ImageNet stem with its
-/// max pool, cross-entropy) have the gradients of their finite differences.
+/// A projection block (stride 2, width change; train-mode batch norm) has the gradients of its
+/// finite differences, for every parameter and the input. With the im2col convolution checked
+/// against candle's and the max pool against brute force, this covers every kind of layer of
+/// the network. (A whole network is not checked this way in f32: at the widths a quick test can
+/// afford its ReLUs' kinks make the central difference jump with ε — measured at ε = 3e-3,
+/// 1e-3, 2e-4 and 5e-5, converging on backprop's value only at the smallest.)
 #[test]
-fn gradients_match_finite_differences() {
+fn block_gradients_match_finite_differences() {
     let varmap = VarMap::new();
     let block = BasicBlock::new(3, 4, 2, seeded(&varmap, 5)).unwrap();
     let x = Var::from_tensor(&input((2, 3, 7, 7), 3)).unwrap();
     let probe = input((2, 4, 4, 4), 9);
-    check_directional_derivative(&varmap, &x, |x| {
-        (block.forward_t(x, true).unwrap() * &probe).unwrap().sum_all().unwrap()
+    check_directional_derivatives(&varmap, &x, |x| {
+        (block.forward_t(x, true).unwrap() * &probe)
+            .unwrap()
+            .sum_all()
+            .unwrap()
     });
+}
 
-    let varmap = VarMap::new();
-    let config = ResNet18Config {
-        classes: 3,
-        input_size: 20,
-        base_width: 4,
-        stem: Stem::ImageNet,
-    };
-    let net = ResNet18::new(config, seeded(&varmap, 6)).unwrap();
-    let x = Var::from_tensor(&input((4, 3, 20, 20), 8)).unwrap();
-    let labels = Tensor::new(&[0u32, 1, 2, 1], &Device::Cpu).unwrap();
-    check_directional_derivative(&varmap, &x, |x| {
-        candle_nn::loss::cross_entropy(&net.forward_t(x, true).unwrap(), &labels).unwrap()
-    });
+/// The 3×3 stride-2 max pool with padding 1 equals the brute-force maximum over each window
+/// (PyTorch's −∞ padding), and its gradient sends each output's gradient to its window's
+/// maximum, on an odd and an even side (distinct positive values: no ties).
+#[test]
+fn max_pool_matches_brute_force() {
+    for side in [7, 8] {
+        let (n, c) = (2, 3);
+        let count = n * c * side * side;
+        let values: Vec<f32> = (0..count)
+            .map(|i| ((i * 7919) % count) as f32 + 1.0)
+            .collect();
+        let x = Var::from_tensor(
+            &Tensor::from_vec(values.clone(), (n, c, side, side), &Device::Cpu).unwrap(),
+        )
+        .unwrap();
+        let pooled = max_pool_3x3_s2(x.as_tensor()).unwrap();
+        let out = side.div_ceil(2);
+        assert_eq!(pooled.dims(), [n, c, out, out]);
+        let probe = input((n, c, out, out), 4);
+        let grad = (&pooled * &probe)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let grad = grad
+            .get(x.as_tensor())
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let (pooled, probe) = (
+            pooled.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            probe.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        );
+        let mut expected_grad = vec![0f32; count];
+        for plane in 0..n * c {
+            for oy in 0..out {
+                for ox in 0..out {
+                    let window = (0..9).filter_map(|t| {
+                        let (y, x) = (
+                            (2 * oy + t / 3).checked_sub(1)?,
+                            (2 * ox + t % 3).checked_sub(1)?,
+                        );
+                        (y < side && x < side).then_some((plane * side + y) * side + x)
+                    });
+                    let arg = window
+                        .max_by(|&a, &b| values[a].total_cmp(&values[b]))
+                        .unwrap();
+                    let o = (plane * out + oy) * out + ox;
+                    assert_eq!(pooled[o], values[arg], "side {side}, output {o}");
+                    expected_grad[arg] += probe[o];
+                }
+            }
+        }
+        assert_eq!(grad, expected_grad, "side {side}");
+    }
 }

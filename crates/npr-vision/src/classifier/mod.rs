@@ -19,7 +19,9 @@ use npr_render::Image;
 use serde::{Deserialize, Serialize};
 
 pub use preprocess::{Augmentation, Preprocessing};
-pub use train::{EpochSummary, LabelledImages, Progress, TrainOptions, TrainingData, train_classifier};
+pub use train::{
+    EpochSummary, LabelledImages, Progress, TrainOptions, TrainingData, train_classifier,
+};
 
 use crate::resnet::{ResNet18, ResNet18Config};
 use crate::{Result, VisionError};
@@ -61,7 +63,9 @@ pub struct Classifier {
 
 impl std::fmt::Debug for Classifier {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Classifier").field("info", &self.info).finish()
+        f.debug_struct("Classifier")
+            .field("info", &self.info)
+            .finish()
     }
 }
 
@@ -129,24 +133,41 @@ impl Classifier {
 
     /// The most probable class of each image (the first on a tie).
     pub fn predict(&self, images: &[Image]) -> Result<Vec<usize>> {
-        Ok(self.probabilities(images)?.iter().map(|p| argmax(p)).collect())
+        Ok(self
+            .probabilities(images)?
+            .iter()
+            .map(|p| argmax(p))
+            .collect())
     }
 
     /// Share of `images` predicted as their label.
     pub fn accuracy(&self, images: &[Image], labels: &[usize]) -> Result<f64> {
-        check_set("evaluation", images.len(), labels, self.info.class_names.len())?;
+        check_set(
+            "evaluation",
+            images.len(),
+            labels,
+            self.info.class_names.len(),
+        )?;
         let predicted = self.predict(images)?;
         Ok(share_correct(&predicted, labels))
     }
 
     fn logits(&self, images: &[Image]) -> candle_core::Result<Tensor> {
         let pre = &self.info.preprocessing;
-        eval_logits(&self.net, pre, images.iter().flat_map(|i| pre.resize(i)).collect())
+        eval_logits(
+            &self.net,
+            pre,
+            images.iter().flat_map(|i| pre.resize(i)).collect(),
+        )
     }
 }
 
 /// Logits `N by C` in evaluation mode of resized planes (`N · 3 · S · S` values in `[0, 1]`).
-fn eval_logits(net: &ResNet18, pre: &Preprocessing, planes: Vec<f32>) -> candle_core::Result<Tensor> {
+fn eval_logits(
+    net: &ResNet18,
+    pre: &Preprocessing,
+    planes: Vec<f32>,
+) -> candle_core::Result<Tensor> {
     let x = pre
         .planes_to_tensor(planes, &Device::Cpu)
         .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
@@ -162,7 +183,9 @@ fn build(config: ResNet18Config, device: &Device) -> Result<(VarMap, ResNet18)> 
 
 fn check_info(info: &ClassifierInfo, dir: &Path) -> Result<()> {
     info.config.validate()?;
-    if info.class_names.len() != info.config.classes || info.preprocessing.size != info.config.input_size {
+    if info.class_names.len() != info.config.classes
+        || info.preprocessing.size != info.config.input_size
+    {
         return Err(VisionError::UnsupportedFolder {
             path: dir.to_path_buf(),
             message: format!(
@@ -203,7 +226,9 @@ fn check_set(set: &'static str, images: usize, labels: &[usize], classes: usize)
 fn argmax(row: &[f32]) -> usize {
     row.iter()
         .enumerate()
-        .fold((0, f32::NEG_INFINITY), |best, (i, &v)| if v > best.1 { (i, v) } else { best })
+        .fold((0, f32::NEG_INFINITY), |best, (i, &v)| {
+            if v > best.1 { (i, v) } else { best }
+        })
         .0
 }
 
@@ -238,9 +263,11 @@ fn load_weights(varmap: &VarMap, path: &Path) -> Result<()> {
         let var = &vars[name];
         match stored.remove(name) {
             None => missing.push(name.clone()),
-            Some(t) if t.dims() != var.dims() => {
-                mismatched.push(format!("{name}: expected {:?}, found {:?}", var.dims(), t.dims()))
-            }
+            Some(t) if t.dims() != var.dims() => mismatched.push(format!(
+                "{name}: expected {:?}, found {:?}",
+                var.dims(),
+                t.dims()
+            )),
             Some(t) => found.push((var, t)),
         }
     }
@@ -255,8 +282,9 @@ fn load_weights(varmap: &VarMap, path: &Path) -> Result<()> {
         });
     }
     for (var, t) in found {
-        var.set(&t)
-            .map_err(|source| candle(&format!("setting weights from {}", path.display()), source))?;
+        var.set(&t).map_err(|source| {
+            candle(&format!("setting weights from {}", path.display()), source)
+        })?;
     }
     Ok(())
 }

@@ -152,7 +152,8 @@ impl Augmentation {
     /// Writes into `out` the planes `src` (`3 by S by S`) transformed by parameters drawn from
     /// `rng` (always 4 draws, so the stream does not depend on the settings).
     pub(crate) fn apply(&self, src: &[f32], size: usize, rng: &mut impl Rng, out: &mut [f32]) {
-        let draw = |rng: &mut dyn rand::RngCore, bound: f32| rng.random_range(-1.0f32..=1.0) * bound;
+        let draw =
+            |rng: &mut dyn rand::RngCore, bound: f32| rng.random_range(-1.0f32..=1.0) * bound;
         let scale = 1.0 + draw(rng, self.max_scale);
         let shift_x = draw(rng, self.max_shift) * size as f32;
         let shift_y = draw(rng, self.max_shift) * size as f32;

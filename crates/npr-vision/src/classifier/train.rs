@@ -184,7 +184,10 @@ pub fn train_classifier(
 
     let device = Device::Cpu;
     let varmap = VarMap::new();
-    let net = ResNet18::new(config, SeededInit::var_builder(&varmap, options.seed, &device))?;
+    let net = ResNet18::new(
+        config,
+        SeededInit::var_builder(&varmap, options.seed, &device),
+    )?;
     let mut adam = Adam::new(&varmap, AdamConfig::default()).map_err(nets("creating Adam"))?;
     let (epochs_done, mut history) = resume(checkpoint, &run, &varmap, &mut adam)?;
     let decayed = decayed_weights(&varmap);
@@ -208,7 +211,9 @@ pub fn train_classifier(
             }
             let labels: Vec<u32> = ids.iter().map(|&i| train.labels[i] as u32).collect();
             let t = (epoch * steps + step) as f64;
-            let lr = options.learning_rate * 0.5 * (1.0 + (std::f64::consts::PI * t / total_steps).cos());
+            let lr = options.learning_rate
+                * 0.5
+                * (1.0 + (std::f64::consts::PI * t / total_steps).cos());
             let x = pre.planes_to_tensor(inputs.clone(), &device)?;
             let (loss, hits) = train_step(&net, &x, &labels, &decayed, options.weight_decay * lr)
                 .and_then(|(loss, grads, hits)| {
@@ -216,7 +221,9 @@ pub fn train_classifier(
                         .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
                     Ok((loss, hits))
                 })
-                .map_err(|source| candle(&format!("training step {step} of epoch {epoch}"), source))?;
+                .map_err(|source| {
+                    candle(&format!("training step {step} of epoch {epoch}"), source)
+                })?;
             loss_sum += f64::from(loss);
             correct += hits;
             let report = Progress::Step {
@@ -330,8 +337,11 @@ fn resume(
             (state.run.options != run.options, "the training options"),
             (state.run.class_names != run.class_names, "the class names"),
             (
-                (state.run.train_images, state.run.validation_images, state.run.data_crc32)
-                    != (run.train_images, run.validation_images, run.data_crc32),
+                (
+                    state.run.train_images,
+                    state.run.validation_images,
+                    state.run.data_crc32,
+                ) != (run.train_images, run.validation_images, run.data_crc32),
                 "the images or labels",
             ),
         ]
@@ -347,7 +357,11 @@ fn resume(
     Ok((state.epochs_done, state.history))
 }
 
-fn validate(data: &TrainingData<'_>, config: &ResNet18Config, options: &TrainOptions) -> Result<()> {
+fn validate(
+    data: &TrainingData<'_>,
+    config: &ResNet18Config,
+    options: &TrainOptions,
+) -> Result<()> {
     config.validate()?;
     let classes = data.class_names.len();
     if classes != config.classes {
@@ -362,7 +376,12 @@ fn validate(data: &TrainingData<'_>, config: &ResNet18Config, options: &TrainOpt
     check_set("train", data.train.images.len(), data.train.labels, classes)?;
     let validation = data.validation;
     if !(validation.images.is_empty() && validation.labels.is_empty()) {
-        check_set("validation", validation.images.len(), validation.labels, classes)?;
+        check_set(
+            "validation",
+            validation.images.len(),
+            validation.labels,
+            classes,
+        )?;
     }
     let invalid = |message: String| {
         Err(VisionError::InvalidArgument {
@@ -380,10 +399,16 @@ fn validate(data: &TrainingData<'_>, config: &ResNet18Config, options: &TrainOpt
         ));
     }
     if !(options.learning_rate.is_finite() && options.learning_rate > 0.0) {
-        return invalid(format!("learning_rate is {}; use a positive value such as 2e-3", options.learning_rate));
+        return invalid(format!(
+            "learning_rate is {}; use a positive value such as 2e-3",
+            options.learning_rate
+        ));
     }
     if !(options.weight_decay.is_finite() && options.weight_decay >= 0.0) {
-        return invalid(format!("weight_decay is {}; use 0 or a positive value such as 5e-2", options.weight_decay));
+        return invalid(format!(
+            "weight_decay is {}; use 0 or a positive value such as 5e-2",
+            options.weight_decay
+        ));
     }
     let a = options.augmentation;
     if !(0.0..0.5).contains(&a.max_shift) || !(0.0..0.5).contains(&a.max_scale) {
@@ -453,4 +478,3 @@ fn nets(context: &'static str) -> impl FnOnce(npr_nets::NetsError) -> VisionErro
         source,
     }
 }
-

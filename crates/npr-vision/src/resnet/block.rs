@@ -24,10 +24,22 @@ pub struct BasicBlock {
 
 impl BasicBlock {
     /// A block from `in_channels` to `out_channels` whose first convolution has `stride`.
-    pub fn new(in_channels: usize, out_channels: usize, stride: usize, vb: VarBuilder) -> Result<Self> {
+    pub fn new(
+        in_channels: usize,
+        out_channels: usize,
+        stride: usize,
+        vb: VarBuilder,
+    ) -> Result<Self> {
         let downsample = if stride != 1 || in_channels != out_channels {
             Some((
-                Conv::new(in_channels, out_channels, 1, stride, 0, vb.pp("downsample.0"))?,
+                Conv::new(
+                    in_channels,
+                    out_channels,
+                    1,
+                    stride,
+                    0,
+                    vb.pp("downsample.0"),
+                )?,
                 batch_norm(out_channels, vb.pp("downsample.1"))?,
             ))
         } else {

@@ -69,7 +69,8 @@ impl Module for Conv {
             .weight
             .reshape((c_out, c * self.kernel * self.kernel))?
             .matmul(&cols)?;
-        y.reshape((c_out, n, geometry.ho, geometry.wo))?.transpose(0, 1)
+        y.reshape((c_out, n, geometry.ho, geometry.wo))?
+            .transpose(0, 1)
     }
 }
 
@@ -88,7 +89,15 @@ struct Geometry {
 }
 
 impl Geometry {
-    fn new(n: usize, c: usize, h: usize, w: usize, k: usize, stride: usize, pad: usize) -> Result<Self> {
+    fn new(
+        n: usize,
+        c: usize,
+        h: usize,
+        w: usize,
+        k: usize,
+        stride: usize,
+        pad: usize,
+    ) -> Result<Self> {
         if h + 2 * pad < k || w + 2 * pad < k || stride == 0 {
             candle_core::bail!(
                 "a {k}×{k} convolution (stride {stride}, padding {pad}) cannot run on a {h}×{w} map"
@@ -114,7 +123,9 @@ impl Geometry {
 
     /// The input coordinate of output coordinate `o` under kernel tap `t`, if inside `0..len`.
     fn source(&self, o: usize, t: usize, len: usize) -> Option<usize> {
-        (o * self.stride + t).checked_sub(self.pad).filter(|&i| i < len)
+        (o * self.stride + t)
+            .checked_sub(self.pad)
+            .filter(|&i| i < len)
     }
 }
 
@@ -145,7 +156,9 @@ impl CustomOp1 for Im2Col {
             for n in 0..g.n {
                 let image = start + n * sn + c * sc;
                 for oy in 0..g.ho {
-                    let Some(iy) = g.source(oy, ky, g.h) else { continue };
+                    let Some(iy) = g.source(oy, ky, g.h) else {
+                        continue;
+                    };
                     let out = &mut row[(n * g.ho + oy) * g.wo..(n * g.ho + oy + 1) * g.wo];
                     for (ox, v) in out.iter_mut().enumerate() {
                         if let Some(ix) = g.source(ox, kx, g.w) {
@@ -159,7 +172,9 @@ impl CustomOp1 for Im2Col {
     }
 
     fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
-        Ok(Some(grad_res.contiguous()?.apply_op1_no_bwd(&Col2Im(self.0))?))
+        Ok(Some(
+            grad_res.contiguous()?.apply_op1_no_bwd(&Col2Im(self.0))?,
+        ))
     }
 }
 
@@ -174,29 +189,34 @@ impl CustomOp1 for Col2Im {
 
     fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
         let g = self.0;
-        let (CpuStorage::F32(all), Some((begin, end))) = (storage, layout.contiguous_offsets()) else {
+        let (CpuStorage::F32(all), Some((begin, end))) = (storage, layout.contiguous_offsets())
+        else {
             candle_core::bail!("col2im needs a contiguous f32 tensor");
         };
         let cols = &all[begin..end];
         let m = g.positions();
         let mut dx = vec![0f32; g.n * g.c * g.h * g.w];
-        dx.par_chunks_mut(g.h * g.w).enumerate().for_each(|(plane, out)| {
-            let (n, c) = (plane / g.c, plane % g.c);
-            for ky in 0..g.k {
-                for kx in 0..g.k {
-                    let row = &cols[((c * g.k + ky) * g.k + kx) * m..][..m];
-                    for oy in 0..g.ho {
-                        let Some(iy) = g.source(oy, ky, g.h) else { continue };
-                        let src = &row[(n * g.ho + oy) * g.wo..][..g.wo];
-                        for (ox, v) in src.iter().enumerate() {
-                            if let Some(ix) = g.source(ox, kx, g.w) {
-                                out[iy * g.w + ix] += v;
+        dx.par_chunks_mut(g.h * g.w)
+            .enumerate()
+            .for_each(|(plane, out)| {
+                let (n, c) = (plane / g.c, plane % g.c);
+                for ky in 0..g.k {
+                    for kx in 0..g.k {
+                        let row = &cols[((c * g.k + ky) * g.k + kx) * m..][..m];
+                        for oy in 0..g.ho {
+                            let Some(iy) = g.source(oy, ky, g.h) else {
+                                continue;
+                            };
+                            let src = &row[(n * g.ho + oy) * g.wo..][..g.wo];
+                            for (ox, v) in src.iter().enumerate() {
+                                if let Some(ix) = g.source(ox, kx, g.w) {
+                                    out[iy * g.w + ix] += v;
+                                }
                             }
                         }
                     }
                 }
-            }
-        });
+            });
         Ok((CpuStorage::F32(dx), Shape::from((g.n, g.c, g.h, g.w))))
     }
 }

@@ -73,10 +73,14 @@ impl ResNet18Config {
             return invalid("classes is 0; a classifier needs at least 1 class".into());
         }
         if self.base_width == 0 {
-            return invalid("base_width is 0; use 64 (the paper's) or a smaller positive width".into());
+            return invalid(
+                "base_width is 0; use 64 (the paper's) or a smaller positive width".into(),
+            );
         }
         if self.input_size == 0 {
-            return invalid("input_size is 0; use 64 (the default) or another positive side".into());
+            return invalid(
+                "input_size is 0; use 64 (the default) or another positive side".into(),
+            );
         }
         Ok(())
     }
@@ -117,7 +121,12 @@ impl ResNet18 {
         for (layer, out_channels) in [w, 2 * w, 4 * w, 8 * w].into_iter().enumerate() {
             let stride = if layer == 0 { 1 } else { 2 };
             let vb = vb.pp(format!("layer{}", layer + 1));
-            blocks.push(BasicBlock::new(in_channels, out_channels, stride, vb.pp("0"))?);
+            blocks.push(BasicBlock::new(
+                in_channels,
+                out_channels,
+                stride,
+                vb.pp("0"),
+            )?);
             blocks.push(BasicBlock::new(out_channels, out_channels, 1, vb.pp("1"))?);
             in_channels = out_channels;
         }
@@ -158,7 +167,7 @@ impl ModuleT for ResNet18 {
 /// map. Zero padding equals PyTorch's −∞ padding because `x ≥ 0`; where several taps share the
 /// maximum the gradient is split between them, which only happens for zeros, whose gradient the
 /// preceding ReLU discards.
-fn max_pool_3x3_s2(x: &Tensor) -> Result<Tensor> {
+pub fn max_pool_3x3_s2(x: &Tensor) -> Result<Tensor> {
     let (_, _, h, w) = x.dims4()?;
     let (ho, wo) = (h.div_ceil(2), w.div_ceil(2));
     // Rows -1 … 2·ho (2·ho + 2 of them) after padding: every tap dy ∈ {0, 1, 2} takes the rows
