@@ -156,7 +156,7 @@ fn check_directional_derivatives(varmap: &VarMap, x: &Var, loss: impl Fn(&Tensor
             .to_scalar::<f32>()
             .unwrap();
         let original = var.as_tensor().copy().unwrap();
-        let mut at = |sign: f64| {
+        let at = |sign: f64| {
             var.set(&(&original + (&direction * (sign * eps)).unwrap()).unwrap())
                 .unwrap();
             loss(x.as_tensor()).to_scalar::<f32>().unwrap()

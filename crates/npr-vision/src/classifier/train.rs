@@ -12,9 +12,11 @@
 //! and linear weights (AdamW; not on batch-norm parameters or biases), learning rate on a
 //! cosine schedule from `learning_rate` to 0 over all steps; loss: cross-entropy.
 //!
-//! Cost (docs/benchmarks.md has the measurements): at the default configuration one step of
-//! 64 images takes ≈ 0.5 s on two CPU cores, so 10,000 images × 10 epochs (1,560 steps) take
-//! ≈ 13 minutes plus validation.
+//! Cost: at the default configuration one step of 64 images takes 4.4 s of CPU time (measured
+//! by `tests/budget.rs` on the 2-core development machine, which was shared at the time), so
+//! 10,000 images × the default 4 epochs (624 steps) take ≈ 23 minutes of two cores, plus
+//! ≈ 1 s per 100 validation images per epoch. Time scales with images × epochs: 2,000 renders
+//! can have 20 epochs in the same time.
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -81,11 +83,12 @@ pub struct TrainOptions {
 }
 
 impl Default for TrainOptions {
-    /// 10 epochs of batches of 64 at learning rate 2e-3, weight decay 5e-2, seed 0, the
-    /// default augmentation: ≈ 13 minutes for 10,000 images on two CPU cores.
+    /// 4 epochs of batches of 64 at learning rate 2e-3, weight decay 5e-2, seed 0, the
+    /// default augmentation: ≈ 23 minutes for 10,000 images on two CPU cores (the 30-minute
+    /// budget with room for validation and a slower machine).
     fn default() -> Self {
         Self {
-            epochs: 10,
+            epochs: 4,
             batch_size: 64,
             learning_rate: 2e-3,
             weight_decay: 5e-2,

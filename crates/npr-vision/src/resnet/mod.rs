@@ -47,7 +47,7 @@ impl ResNet18Config {
     ///
     /// Why: at 64 px the ImageNet stem leaves `16 by 16` maps in `layer1` and `2 by 2` in
     /// `layer4`, ≈ 0.15 GMAC per image forward, which trains ≈ 10,000 renders for the default
-    /// epochs in under 30 minutes on two CPU cores (docs in `crate::classifier`). The small
+    /// epochs in under 30 minutes on two CPU cores (`crate::classifier::TrainOptions`). The small
     /// stem at 64 px costs ≈ 2.3 GMAC per image (`layer1` at `64 by 64`), 15× more, and the
     /// ImageNet stem at 96 px 2.25× more; silhouettes of identities at 64 px still differ in
     /// proportions, which is what the classifier has to tell apart.
