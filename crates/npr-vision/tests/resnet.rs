@@ -23,16 +23,8 @@ fn input(shape: (usize, usize, usize, usize), seed: u64) -> Tensor {
 }
 
 fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .max(0)
-        .unwrap()
-        .to_scalar()
-        .unwrap()
+    let diff = |a: &Tensor, b: &Tensor| (a - b)?.abs()?.flatten_all()?.max(0)?.to_scalar();
+    diff(a, b).unwrap()
 }
 
 /// Logits `N by C` for both stems, in train and evaluation mode, at the default side and an odd one.
