@@ -12,10 +12,11 @@
 //! and linear weights (AdamW; not on batch-norm parameters or biases), learning rate on a
 //! cosine schedule from `learning_rate` to 0 over all steps; loss: cross-entropy.
 //!
-//! Cost: at the default configuration one step of 64 images takes 4.4 s of CPU time (measured
-//! by `tests/budget.rs` on the 2-core development machine, which was shared at the time), so
-//! 10,000 images × the default 4 epochs (624 steps) take ≈ 23 minutes of two cores, plus
-//! ≈ 1 s per 100 validation images per epoch. Time scales with images × epochs: 2,000 renders
+//! Cost: at the default configuration one step of 64 images took 2.4–4.4 s of CPU time and
+//! 1.6–4.6 s of wall time in two runs of `tests/budget.rs` on the 2-core development machine
+//! (shared with other builds, load 3–5), so 10,000 images × the default 4 epochs (624 steps)
+//! take 12–23 minutes of two cores, plus ≈ 1 s per 100 validation images per epoch. Time
+//! scales with images × epochs: 2,000 renders
 //! can have 20 epochs in the same time.
 
 use std::ops::ControlFlow;
