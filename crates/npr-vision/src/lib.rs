@@ -14,3 +14,9 @@ pub mod inception;
 
 pub use error::{Result, VisionError};
 pub use inception::InceptionV3;
+
+pub mod classifier;
+pub mod resnet;
+
+pub use classifier::{Classifier, train_classifier};
+pub use resnet::{ResNet18, ResNet18Config, Stem};
