@@ -11,6 +11,7 @@ use npr_geom::{CleanOptions, clean};
 mod eval_animals;
 mod eval_body;
 mod eval_generate;
+mod eval_images;
 mod pictures;
 mod refine;
 mod train;
@@ -77,6 +78,12 @@ enum Task {
     /// next to the training poses (ceiling) and a Gaussian fitted to the training latents
     /// (floor); memorization and edge-length distortion; a picture grid.
     EvalGenerate(eval_generate::EvalGenerateArgs),
+    /// The image metrics on the animal set of ../shared/data (needs `cargo xtask
+    /// fetch-inception`): FID, KID and ResNet-18 identity accuracy of renders of each source's
+    /// poses transferred onto every other identity (no transfer, vertex, Jacobian), against
+    /// renders of that identity's ground truth, with the floors and ceilings (report.md,
+    /// results.json and contact sheets under target/eval-images/).
+    EvalImages(eval_images::EvalImagesArgs),
 }
 
 /// (file stem, major, minor) of the benchmark tori; must match `mesh()` in the npr-geom bench.
@@ -106,6 +113,7 @@ fn main() -> Result<()> {
         Task::EvalBody(args) => eval_body::eval_body(&args),
         Task::EvalAnimals(args) => eval_animals::eval_animals(&args),
         Task::EvalGenerate(args) => eval_generate::eval_generate(&args),
+        Task::EvalImages(args) => eval_images::eval_images(&args),
     }
 }
 

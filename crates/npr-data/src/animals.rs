@@ -17,10 +17,15 @@
 //! | fox | 3 clips × `frames_per_clip` | Khronos glTF Fox (Survey, Walk, Run), skinned |
 //! | cesium-man | 1 clip × `frames_per_clip` | Khronos glTF CesiumMan walk, skinned |
 //!
-//! The camel has a rest mesh only (no variations), so it is not in the set. Every identity is
+//! Each identity is reduced to its largest connected component (template and variations alike,
+//! through one clean map): the Jacobian variant's Poisson solve needs one component, and the
+//! wolf has three (the two small ones, its eyes, are dropped). The `source` line says what was
+//! removed. The camel has a rest mesh only (no variations), so it is not in the set. Every identity is
 //! +Y up with its front towards +Z (glTF's convention; checked on renders of each template from
 //! the front, the left and above), so one orientation frames them all and a pose moves between
 //! them without a rotation.
+
+use npr_geom::{CleanOptions, clean};
 
 use crate::{DataPaths, PoseSet, Result, characters, lbs::RiggedMesh, sumner};
 
@@ -122,7 +127,32 @@ fn load(paths: &DataPaths, name: &str, frames_per_clip: usize) -> Result<AnimalI
             format!("Khronos glTF CesiumMan: its walk, {frames_per_clip} frames"),
         ),
     };
-    Ok(AnimalIdentity { poses, source })
+    let (template, variations) = poses.into_parts();
+    let cleaned = clean(
+        &template,
+        &CleanOptions {
+            keep_largest_component: true,
+            ..CleanOptions::default()
+        },
+    )?;
+    let variations = variations
+        .iter()
+        .map(|pose| cleaned.map.apply(pose))
+        .collect::<npr_geom::Result<Vec<_>>>()?;
+    let mut template = cleaned.mesh;
+    template.set_name(name);
+    let source = if cleaned.summary.removed_components > 0 {
+        format!(
+            "{source}; {} small component(s) of {} faces removed",
+            cleaned.summary.removed_components, cleaned.summary.removed_component_faces
+        )
+    } else {
+        source
+    };
+    Ok(AnimalIdentity {
+        poses: PoseSet::new(name, template, variations)?,
+        source,
+    })
 }
 
 fn renamed(set: PoseSet, name: &str) -> Result<PoseSet> {

@@ -10,13 +10,12 @@
 //! Images come in as npr-render's [`npr_render::Image`] (`H by W` RGBA8); networks are f32.
 
 mod error;
-pub mod inception;
-
-pub use error::{Result, VisionError};
-pub use inception::InceptionV3;
 
 pub mod classifier;
+pub mod inception;
 pub mod resnet;
 
 pub use classifier::{Classifier, train_classifier};
+pub use error::{Result, VisionError};
+pub use inception::InceptionV3;
 pub use resnet::{ResNet18, ResNet18Config, Stem};
