@@ -15,7 +15,9 @@ use candle_core::Device;
 use clap::Args;
 use npr_data::animals::{ANIMAL_NAMES, AnimalIdentity, animal_set};
 use npr_data::{DataPaths, PoseSet};
-use npr_eval::{ErrorSummary, Features, Kid, KidOptions, VertexErrors, fid, kid};
+use npr_eval::{
+    ErrorSummary, FeatureStats, Features, Kid, KidOptions, VertexErrors, fid, frechet_distance, kid,
+};
 use npr_nets::SamplingFrame;
 use npr_pipeline::{PoseModel, RunOptions, TargetTemplate, TrainData, Trainer, Variant};
 use npr_render::{EvalProtocol, IdentityFrame, Image, Orientation, write_png};
@@ -83,6 +85,8 @@ struct GroundTruth {
     /// Four images per variation, variation-major.
     images: Vec<Image>,
     features: Features,
+    /// Mean and covariance of `features`, which every cell onto this identity compares with.
+    stats: FeatureStats,
     /// The template at rest: the no-transfer row.
     template_features: Features,
     template_images: Vec<Image>,
@@ -202,6 +206,7 @@ pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
             name,
             frame,
             images,
+            stats: FeatureStats::of(&features)?,
             features,
             template_features,
             template_images,
@@ -256,7 +261,7 @@ pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
             seed: args.seed,
             ..TrainOptions::default()
         },
-        serde_json::to_value(&protocol)?,
+        &protocol,
         args.fresh,
     )?;
     let classifier_seconds = t.elapsed().as_secs_f64();
@@ -317,17 +322,15 @@ pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
             if target_index == s {
                 continue;
             }
-            let images: Vec<Image> = shown
-                .iter()
-                .flat_map(|_| g.template_images.clone())
-                .collect();
+            // One template render per view and source pose, as many images as the transfers; the
+            // classifier sees each view once (repeats do not change the share it gets right).
             let features = tile(&g.template_features, shown.len())?;
             cells.push(score(
                 "no transfer",
                 source,
                 g,
                 target_index,
-                &images,
+                &g.template_images,
                 &features,
                 None,
                 &classifier,
@@ -411,6 +414,7 @@ pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
         &timings,
         &protocol,
         args,
+        &kid_options,
         validation_accuracy,
     );
     std::fs::write(out.join("report.md"), &report)?;
@@ -451,6 +455,8 @@ fn pose_wise(source: &str, target: &str) -> bool {
     )
 }
 
+/// One cell: FID and KID of `features` against the target's ground truth, and the share of
+/// `images` the classifier labels as the target.
 #[allow(clippy::too_many_arguments)]
 fn score(
     method: &str,
@@ -467,8 +473,8 @@ fn score(
         source: source.to_owned(),
         target: target.name.clone(),
         method: method.to_owned(),
-        images: images.len(),
-        fid: fid(features, &target.features)?,
+        images: features.len(),
+        fid: frechet_distance(&FeatureStats::of(features)?, &target.stats)?,
         kid: kid(features, &target.features, kid_options)?,
         accuracy: classifier.accuracy(images, &vec![label; images.len()])?,
         pmd,
@@ -482,7 +488,7 @@ fn classifier(
     out: &Path,
     data: &TrainingData<'_>,
     options: &TrainOptions,
-    protocol: serde_json::Value,
+    protocol: &EvalProtocol,
     fresh: bool,
 ) -> Result<Classifier> {
     let dir = out.join("classifier");
@@ -495,13 +501,16 @@ fn classifier(
         }
     } else if dir.join("classifier.json").is_file() {
         let stored = Classifier::load(&dir)?;
-        stored.check_protocol(&protocol)?;
+        let trained: EvalProtocol = serde_json::from_value(stored.info().protocol.clone())
+            .with_context(|| format!("{}: the render protocol it records", dir.display()))?;
+        protocol.check_same(&trained, &dir.display().to_string())?;
         if stored.info().class_names == data.class_names && &stored.info().training == options {
             println!("classifier: reusing {}", dir.display());
             return Ok(stored);
         }
     }
     let config = ResNet18Config::new(data.class_names.len());
+    let protocol = serde_json::to_value(protocol)?;
     let classifier = train_classifier(data, config, options, protocol, &checkpoint, |p| {
         if let Progress::Epoch(e) = p {
             println!(
@@ -596,6 +605,7 @@ fn report(
     timings: &Timings,
     protocol: &EvalProtocol,
     args: &EvalImagesArgs,
+    kid_options: &KidOptions,
     validation_accuracy: f64,
 ) -> String {
     let mut r = String::new();
@@ -612,8 +622,8 @@ fn report(
         args.sampling,
         args.seed,
         args.poses_per_source,
-        KidOptions::default().subsets,
-        KidOptions::default().subset_size,
+        kid_options.subsets,
+        kid_options.subset_size,
         100.0 * validation_accuracy
     );
     r.push_str("| identity | variations | GT even vs odd FID | KID ×10⁻² | classifier accuracy on held-out GT | source |\n| --- | --- | --- | --- | --- | --- |\n");

@@ -103,10 +103,7 @@ fn load(paths: &DataPaths, name: &str, frames_per_clip: usize) -> Result<AnimalI
             } else {
                 sumner::lion(paths)?
             };
-            (
-                renamed(set, name)?,
-                "Sumner & Popović 2004: 9 poses".to_owned(),
-            )
+            (set, "Sumner & Popović 2004: 9 poses".to_owned())
         }
         "wolf" | "cow" | "cheburashka" => {
             let rigged = RiggedMesh::load(paths, name)?;
@@ -119,11 +116,11 @@ fn load(paths: &DataPaths, name: &str, frames_per_clip: usize) -> Result<AnimalI
             )
         }
         "fox" => (
-            renamed(characters::fox(paths, frames_per_clip)?, name)?,
+            characters::fox(paths, frames_per_clip)?,
             format!("Khronos glTF Fox: Survey, Walk and Run, {frames_per_clip} frames each"),
         ),
         _ => (
-            renamed(characters::cesium_man(paths, frames_per_clip)?, name)?,
+            characters::cesium_man(paths, frames_per_clip)?,
             format!("Khronos glTF CesiumMan: its walk, {frames_per_clip} frames"),
         ),
     };
@@ -153,9 +150,4 @@ fn load(paths: &DataPaths, name: &str, frames_per_clip: usize) -> Result<AnimalI
         poses: PoseSet::new(name, template, variations)?,
         source,
     })
-}
-
-fn renamed(set: PoseSet, name: &str) -> Result<PoseSet> {
-    let (template, poses) = set.into_parts();
-    PoseSet::new(name, template, poses)
 }
