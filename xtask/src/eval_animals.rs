@@ -17,7 +17,7 @@ use npr_refine::Refinement;
 use npr_render::View;
 
 use crate::eval_body::EvalRunArgs;
-use crate::pictures::{Row, write_rows};
+use npr_cli::pictures::{Row, write_rows};
 use crate::refine::{describe, fit_or_reuse};
 use crate::workspace_root;
 

@@ -18,7 +18,7 @@ use npr_refine::{FitOptions, Refinement};
 use npr_render::View;
 use serde::{Deserialize, Serialize};
 
-use crate::pictures::{Row, write_rows};
+use npr_cli::pictures::{Row, write_rows};
 use crate::refine::fit_or_reuse;
 use crate::workspace_root;
 
@@ -63,7 +63,7 @@ pub struct EvalRunArgs {
     pub quiet: bool,
     /// Where g samples its keypoints and h looks them up (`posed` or `rest`; default: the
     /// small configuration's).
-    #[arg(long, value_parser = crate::train::parse_sampling)]
+    #[arg(long, value_parser = npr_cli::train::parse_sampling)]
     pub sampling: Option<SamplingFrame>,
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]

@@ -23,7 +23,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::pictures::{Row, write_rows};
+use npr_cli::pictures::{Row, write_rows};
 
 /// Options of `cargo xtask eval-generate`.
 #[derive(Args, Debug)]

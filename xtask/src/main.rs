@@ -12,9 +12,7 @@ mod eval_animals;
 mod eval_body;
 mod eval_generate;
 mod eval_images;
-mod pictures;
 mod refine;
-mod train;
 
 /// npr's project tasks.
 #[derive(Parser, Debug)]
@@ -64,7 +62,7 @@ enum Task {
     /// progress bar, a JSON-lines log and resumable checkpoints. With no arguments: the small
     /// Jacobian model on the embedded body in assets/body (about 10 minutes on a 2-core CPU),
     /// printing the PMD it reaches on held-out poses and two other identities.
-    TrainIdentity(train::TrainArgs),
+    TrainIdentity(npr_cli::train::TrainArgs),
     /// Train both variants on the default body identity of the body benchmark and report PMD on
     /// its 40 test identities against the no-transfer floor (writes results.json, report.md and
     /// a picture grid under target/eval-body/).
@@ -109,7 +107,10 @@ fn main() -> Result<()> {
             reduced,
             assets,
         } => make_body_benchmark(out, reduced, assets),
-        Task::TrainIdentity(args) => train::train_identity(&args).map(|_| ()),
+        Task::TrainIdentity(args) => {
+            npr_cli::train::train_identity(&args, &workspace_root().join("target/train"))
+                .map(|_| ())
+        }
         Task::EvalBody(args) => eval_body::eval_body(&args),
         Task::EvalAnimals(args) => eval_animals::eval_animals(&args),
         Task::EvalGenerate(args) => eval_generate::eval_generate(&args),

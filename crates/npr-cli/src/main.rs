@@ -1,6 +1,6 @@
 //! `npr`: the command line of npr.
 //!
-//! Subcommands: `report`, a geometry report that exercises the whole geometry kernel on real
+//! Subcommands: `train`, one identity's pose model (g and h) from a pose set, `report`, a geometry report that exercises the whole geometry kernel on real
 //! meshes (loading, validation, cleaning, normalization, the differential operators with a
 //! consistency check between them, face Jacobians of animated frames, farthest-point keypoints;
 //! with no mesh given it runs on the characters bundled in `assets/`), `render`, PNG images
@@ -32,6 +32,11 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Train one identity's pose model (g and h jointly, Adam) from a pose set: a folder of OBJ
+    /// poses, a glTF/GLB with animation clips or a .poseset(.gz) cache; with none given, the
+    /// embedded body. Held-out evaluation, a JSON lines log, checkpoints a killed run resumes
+    /// from bit for bit, the model in `<out>/model/` (what `npr transfer --model` reads).
+    Train(npr_cli::train::TrainArgs),
     /// Inspect meshes: defects, cleaning, normalization, operators, keypoints and, for animated
     /// glTF files, how far each clip moves the mesh. Writes the cleaned, normalized meshes and
     /// their keypoints as OBJ files.
@@ -63,6 +68,9 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Train(args) => {
+            npr_cli::train::train_identity(&args, Path::new("npr-train")).map(|_| ())
+        }
         Command::Report(args) => report::run(&args),
         Command::Render(args) => render::run(&args),
         Command::Transfer(args) => transfer::run(&args),

@@ -15,7 +15,7 @@ use crate::transfer::model_folder;
 /// Options of `npr refine`.
 #[derive(Args, Debug)]
 pub struct RefineArgs {
-    /// A model folder written by `cargo xtask train-identity` (its `model/` subfolder, or the
+    /// A model folder written by `npr train` (its `model/` subfolder, or the
     /// training output folder that contains it). α is stored in its `refined/<target>/`.
     #[arg(long, short)]
     model: PathBuf,

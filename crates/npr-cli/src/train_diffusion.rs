@@ -16,7 +16,7 @@ use crate::transfer::model_folder;
 /// Options of `npr train-diffusion`.
 #[derive(Args, Debug)]
 pub struct TrainDiffusionArgs {
-    /// A model folder written by `cargo xtask train-identity` (its `model/` subfolder, or the
+    /// A model folder written by `npr train` (its `model/` subfolder, or the
     /// training output folder that contains it). The diffusion model goes to its `diffusion/`.
     #[arg(long, short)]
     model: PathBuf,

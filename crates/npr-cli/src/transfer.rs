@@ -18,7 +18,7 @@ use crate::ensure_dir;
 /// Options of `npr transfer`.
 #[derive(Args, Debug)]
 pub struct TransferArgs {
-    /// A model folder written by `cargo xtask train-identity` (its `model/` subfolder, or the
+    /// A model folder written by `npr train` (its `model/` subfolder, or the
     /// training output folder that contains it).
     #[arg(long, short)]
     model: PathBuf,
@@ -254,7 +254,7 @@ pub(crate) fn model_folder(dir: &Path) -> Result<PathBuf> {
     }
     bail!(
         "{}: not a model folder (no model.json in it or in its `model/` subfolder); train one \
-         with `cargo xtask train-identity --out {}`",
+         with `npr train --out {}`",
         dir.display(),
         dir.display()
     )

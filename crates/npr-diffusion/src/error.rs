@@ -70,7 +70,7 @@ pub enum DiffusionError {
     /// The denoising loss became NaN or infinite.
     #[error("the diffusion loss became {loss} at step {step} (lr {lr:e}); lower the learning rate")]
     Diverged {
-        /// The step.
+        /// The step (1-based, as in the loss log).
         step: u64,
         /// The loss value.
         loss: f64,

@@ -228,7 +228,7 @@ impl Trainer {
         let lr = self.options.lr_at(self.step);
         if !(kz + kh).is_finite() {
             return Err(DiffusionError::Diverged {
-                step: self.step,
+                step: self.step + 1,
                 loss: f64::from(kz + kh),
                 lr,
             });

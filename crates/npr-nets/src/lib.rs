@@ -22,7 +22,7 @@
 //!   checkpoints with the [`NetsConfig`] beside them as JSON.
 //! - For the code that trains them: [`Adam`] with saveable moments (exact resume) and
 //!   [`write_dir_atomically`] for checkpoint folders, shared by the trainer (npr-pipeline) and the
-//!   per-identity refinement (npr-refine).
+//!   per-identity refinement (npr-refine); [`FolderLock`], one run per output folder.
 //!
 //! Positional inputs (`p_i − p_j`, `q − z_j`) are divided by fixed length scales of the model
 //! ([`ExtractorScales`], [`ApplierConfig::length_scale`]), measured once on the source template
@@ -46,6 +46,7 @@ mod error;
 mod extractor;
 mod init;
 mod latent;
+mod lock;
 mod memo;
 mod model;
 mod optim;
@@ -63,6 +64,7 @@ pub use error::{NetsError, Result};
 pub use extractor::{ExtractorPlan, PoseExtractor};
 pub use init::SeededInit;
 pub use latent::PoseLatent;
+pub use lock::FolderLock;
 pub use model::{CHECKPOINT_FORMAT, PoseNets};
 pub use optim::{Adam, AdamConfig};
 pub use tokens::Tokens;

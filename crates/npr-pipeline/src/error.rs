@@ -77,13 +77,15 @@ pub enum PipelineError {
         /// Its value in this run.
         requested: String,
     },
-    /// Training produced a non-finite loss.
+    /// Training produced a non-finite loss (before updating any weight: the checkpoints written
+    /// so far are intact).
     #[error(
-        "training diverged at step {step}: the loss is {loss}; lower the learning rate (now \
-         {lr:e}) or check the pose set for degenerate meshes"
+        "training diverged at step {step}: the loss is {loss}; the checkpoints written before it \
+         are intact; start again (--fresh) with a lower learning rate (now {lr:e}) or check the \
+         pose set for degenerate meshes"
     )]
     Diverged {
-        /// The step.
+        /// The step (1-based, as in the log).
         step: u64,
         /// The loss value.
         loss: f32,

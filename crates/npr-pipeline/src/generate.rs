@@ -79,7 +79,8 @@ impl PoseModel {
 
     /// Trains the diffusion model on the latents of `poses` ([`PoseModel::training_latents`])
     /// and stores it in `model_dir/diffusion/`. A killed run resumes from `checkpoint/` there
-    /// unless `fresh`; `progress` is called after every step.
+    /// unless `fresh`; `progress` is called after every step. A second training on the same
+    /// model folder at the same time is refused ([`npr_nets::FolderLock`]).
     pub fn train_diffusion(
         &self,
         model_dir: &Path,
@@ -88,8 +89,9 @@ impl PoseModel {
         fresh: bool,
         progress: impl FnMut(&StepLosses),
     ) -> Result<Trained> {
-        let latents = self.training_latents(model_dir, poses)?;
         let dir = Self::diffusion_dir(model_dir);
+        let _lock = npr_nets::FolderLock::acquire(&dir)?;
+        let latents = self.training_latents(model_dir, poses)?;
         let checkpoints = CheckpointPolicy {
             dir: dir.join("checkpoint"),
             every: 100,

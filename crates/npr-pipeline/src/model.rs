@@ -146,6 +146,18 @@ impl PoseModel {
         target: &TargetTemplate,
         inference: bool,
     ) -> Result<Tensor> {
+        let out = self.applier_output(latent, target, inference)?;
+        self.solve_output(&out, target)
+    }
+
+    /// h's output on `target`'s queries (Jacobians `#F by 3 by 3` or vertices `#V by 3`),
+    /// before the solve.
+    pub(crate) fn applier_output(
+        &self,
+        latent: &PoseLatent,
+        target: &TargetTemplate,
+        inference: bool,
+    ) -> Result<Tensor> {
         if target.variant() != self.variant {
             return Err(PipelineError::InvalidArgument {
                 name: "target",
@@ -159,14 +171,19 @@ impl PoseModel {
             });
         }
         let applier = self.nets.applier();
-        let out = if inference {
+        Ok(if inference {
             applier.infer(latent, target.queries())?
         } else {
             applier.forward(latent, target.queries())?
-        };
+        })
+    }
+
+    /// Vertices `#V by 3` from h's output on `target`: the Poisson solve of Jacobians, or the
+    /// vertices themselves.
+    pub(crate) fn solve_output(&self, out: &Tensor, target: &TargetTemplate) -> Result<Tensor> {
         Ok(match target.solver() {
-            Some(solver) => solver.solve_tensor(&out)?,
-            None => out,
+            Some(solver) => solver.solve_tensor(out)?,
+            None => out.clone(),
         })
     }
 

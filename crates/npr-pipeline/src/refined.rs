@@ -74,7 +74,8 @@ impl PoseModel {
     /// Fits α on `target` from the latents of `poses` (the source's training poses, in the
     /// source template's own frame), with g and h frozen, and stores it in
     /// [`PoseModel::refined_dir`]`(model_dir, target.name())`. A killed fit resumes from
-    /// `checkpoint/` there unless `fresh`. `progress` is called after every step.
+    /// `checkpoint/` there unless `fresh`. `progress` is called after every step. A second fit
+    /// for the same target at the same time is refused ([`npr_nets::FolderLock`]).
     pub fn fit_refinement(
         &self,
         model_dir: &Path,
@@ -84,6 +85,8 @@ impl PoseModel {
         fresh: bool,
         progress: impl FnMut(&FitProgress),
     ) -> Result<Fitted> {
+        let dir = Self::refined_dir(model_dir, target.name());
+        let _lock = npr_nets::FolderLock::acquire(&dir)?;
         // Detached at once: each latent would otherwise keep g's whole forward pass alive
         // (g's weights are trainable variables), 24 GB for 300 body poses.
         let latents = poses
@@ -91,7 +94,6 @@ impl PoseModel {
             .map(|p| Ok(self.extract(p)?.detach()))
             .collect::<Result<Vec<_>>>()?;
         let refine_target = target.refine_target()?;
-        let dir = Self::refined_dir(model_dir, target.name());
         std::fs::create_dir_all(&dir).map_err(PipelineError::io(&dir))?;
         let checkpoints = Checkpoints {
             dir: dir.join("checkpoint"),

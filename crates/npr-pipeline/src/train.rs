@@ -10,8 +10,8 @@ use candle_core::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::PoseSet;
 use npr_nets::{
-    Adam, AdamConfig, ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens, recover_dir,
-    write_dir_atomically,
+    Adam, AdamConfig, ExtractorPlan, FolderLock, NetsConfig, PoseLatent, PoseNets, Tokens,
+    recover_dir, write_dir_atomically,
 };
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -265,6 +265,8 @@ pub struct Trainer {
     train_seconds: f64,
     loss_sum: f64,
     loss_count: u64,
+    /// Held while the trainer lives: one run per output folder.
+    _lock: FolderLock,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -281,7 +283,9 @@ impl std::fmt::Debug for Trainer {
 impl Trainer {
     /// Prepares the data and the networks; resumes from `out/checkpoints/latest` when it exists
     /// and `fresh` is false (failing with [`PipelineError::ResumeMismatch`] when it was written
-    /// with other options or data), else starts from the seeded initialization.
+    /// with other options or data), else starts from the seeded initialization. Holds a
+    /// [`FolderLock`] on `out` until dropped: a second trainer on the same folder fails with
+    /// [`npr_nets::NetsError::FolderBusy`].
     pub fn new(
         data: &TrainData,
         options: TrainOptions,
@@ -296,6 +300,7 @@ impl Trainer {
                 message: format!("{} has no poses", data.train.name()),
             });
         }
+        let lock = FolderLock::acquire(out)?;
         let mut template = data.train.template().clone();
         template.set_name(data.train.name());
         // The length scales belong to the model and are measured on its source template, so a
@@ -351,6 +356,7 @@ impl Trainer {
             train_seconds: state.as_ref().map_or(0.0, |s| s.train_seconds),
             loss_sum: state.as_ref().map_or(0.0, |s| s.loss_sum),
             loss_count: state.as_ref().map_or(0, |s| s.loss_count),
+            _lock: lock,
         };
         std::fs::create_dir_all(out).map_err(PipelineError::io(out))?;
         trainer.truncate_log()?;
@@ -402,8 +408,30 @@ impl Trainer {
     /// One optimizer step; returns the batch's mean loss.
     pub fn train_step(&mut self) -> Result<f32> {
         let lr = self.options.lr_at(self.step);
+        let diverged = |loss| PipelineError::Diverged {
+            step: self.step + 1,
+            loss,
+            lr,
+        };
+        // `None`: h's output is not finite, so no loss can be formed (the solve refuses it).
+        let Some(loss) = self.batch_loss(&self.batch_indices(self.step))? else {
+            return Err(diverged(f32::NAN));
+        };
+        let value = loss.to_scalar::<f32>()?;
+        if !value.is_finite() {
+            return Err(diverged(value));
+        }
+        self.adam.step(&loss.backward()?, lr)?;
+        self.step += 1;
+        self.loss_sum += value as f64;
+        self.loss_count += 1;
+        Ok(value)
+    }
+
+    /// The mean loss over the poses `indices`, differentiable in the networks' parameters;
+    /// `None` when h's output for one of them has a NaN or infinite entry.
+    fn batch_loss(&self, indices: &[usize]) -> Result<Option<Tensor>> {
         let mut total: Option<Tensor> = None;
-        let indices = self.batch_indices(self.step);
         for (slot, &i) in indices.iter().enumerate() {
             let ex = &self.examples[i];
             let latent = self
@@ -412,28 +440,19 @@ impl Trainer {
                 .extractor()
                 .forward(&ex.tokens, &ex.plan)?;
             let latent = self.jitter_anchors(latent, slot as u64)?;
-            let predicted = self.model.decode_tensor(&latent, self.model.source())?;
+            let out = self.model.applier_output(&latent, self.model.source(), false)?;
+            // A sum, not a max: NaN propagates through every addition.
+            if !out.sum_all()?.to_scalar::<f32>()?.is_finite() {
+                return Ok(None);
+            }
+            let predicted = self.model.solve_output(&out, self.model.source())?;
             let loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
             total = Some(match total {
                 Some(t) => (t + loss)?,
                 None => loss,
             });
         }
-        let loss = total.expect("batch is at least 1") / indices.len() as f64;
-        let loss = loss?;
-        let value = loss.to_scalar::<f32>()?;
-        if !value.is_finite() {
-            return Err(PipelineError::Diverged {
-                step: self.step,
-                loss: value,
-                lr,
-            });
-        }
-        self.adam.step(&loss.backward()?, lr)?;
-        self.step += 1;
-        self.loss_sum += value as f64;
-        self.loss_count += 1;
-        Ok(value)
+        Ok(Some((total.expect("batch is at least 1") / indices.len() as f64)?))
     }
 
     /// `latent` with its anchors moved by `anchor_jitter` applier length scales of Gaussian
@@ -555,8 +574,11 @@ impl Trainer {
             .append(true)
             .open(&path)
             .map_err(PipelineError::io(&path))?;
-        let text = serde_json::to_string(&line).map_err(PipelineError::json(&path))?;
-        writeln!(file, "{text}").map_err(PipelineError::io(&path))?;
+        let mut text = serde_json::to_string(&line).map_err(PipelineError::json(&path))?;
+        text.push('\n');
+        // One write: a kill leaves the line whole or cut short, never split across writes.
+        file.write_all(text.as_bytes())
+            .map_err(PipelineError::io(&path))?;
         Ok(line)
     }
 
@@ -566,22 +588,30 @@ impl Trainer {
     }
 
     /// Drops log lines past the current step (written after the checkpoint a resumed run
-    /// starts from), so the log of a resumed run equals an uninterrupted one's.
+    /// starts from), so the log of a resumed run equals an uninterrupted one's, and a last line
+    /// cut short by a kill during its append. The log is rewritten atomically (temporary file +
+    /// rename), so a kill here loses nothing either.
     fn truncate_log(&self) -> Result<()> {
         let path = self.log_path();
         if !path.exists() {
             return Ok(());
         }
         let text = std::fs::read_to_string(&path).map_err(PipelineError::io(&path))?;
+        let complete = text.rfind('\n').map_or("", |end| &text[..=end]);
         let mut kept = String::new();
-        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        for line in complete.lines().filter(|l| !l.trim().is_empty()) {
             let parsed: LogLine = serde_json::from_str(line).map_err(PipelineError::json(&path))?;
             if parsed.step <= self.step {
                 kept.push_str(line);
                 kept.push('\n');
             }
         }
-        std::fs::write(&path, kept).map_err(PipelineError::io(&path))
+        if kept == text {
+            return Ok(());
+        }
+        let tmp = self.out.join(".train-log.jsonl.tmp");
+        std::fs::write(&tmp, kept).map_err(PipelineError::io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(PipelineError::io(&path))
     }
 
     /// Writes `out/checkpoints/step-NNNNNNNN/` and points `latest` at it.

@@ -132,6 +132,7 @@ fn resuming_with_other_options_is_refused() {
     // --fresh starts over.
     let fresh = Trainer::new(&data, other, &out, true, &Device::Cpu).unwrap();
     assert_eq!(fresh.resumed_from(), 0);
+    drop(fresh);
     // Other data is refused too.
     let mut less = data.clone();
     less.train = less.train.select(&[0, 1, 2]).unwrap();
@@ -201,6 +202,7 @@ fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     let mut resumed = Trainer::new(&data, jittered, &killed, false, &Device::Cpu).unwrap();
     assert_eq!(resumed.resumed_from(), 2);
     resumed.run(&RUN).unwrap();
+    drop(resumed);
     assert_eq!(weights(&straight), weights(&killed));
     // A run with another jitter is not resumed from these checkpoints.
     let other = TrainOptions {
@@ -224,4 +226,65 @@ fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     };
     let err = Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
     assert!(err.to_string().contains("anchor_jitter"), "{err}");
+}
+
+/// One run per output folder: a second trainer on a folder in use is refused with a message
+/// naming the holder, and the folder is free again once the first is gone.
+#[test]
+fn a_second_trainer_on_a_busy_folder_is_refused() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let opts = options(Variant::Vertex);
+    let first = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
+    let err = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PipelineError::Nets(npr_nets::NetsError::FolderBusy { .. })
+        ),
+        "{err}"
+    );
+    assert!(
+        err.to_string()
+            .contains(&format!("pid {}", std::process::id())),
+        "{err}"
+    );
+    drop(first);
+    Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
+}
+
+/// A NaN that reaches the loss (injected into the weights) stops training with
+/// `Diverged` naming the step, before the optimizer touches any weight: the checkpoint written
+/// before it is unchanged and a new trainer resumes from it with finite weights.
+#[test]
+fn a_nan_loss_stops_training_and_keeps_the_last_checkpoint() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let opts = options(Variant::Jacobian);
+    let mut trainer = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
+    trainer.run_until(2, &RUN).unwrap();
+    let checkpoint = out.join("checkpoints/step-00000002/nets.safetensors");
+    let before = std::fs::read(&checkpoint).unwrap();
+    for var in trainer.model().nets().varmap().all_vars() {
+        let nan = (var.as_tensor().ones_like().unwrap() * f64::NAN).unwrap();
+        var.set(&nan).unwrap();
+    }
+    let err = trainer.run(&RUN).unwrap_err();
+    assert!(
+        matches!(err, PipelineError::Diverged { step: 3, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("at step 3"), "{err}");
+    assert_eq!(trainer.step(), 2, "the diverged step is not counted");
+    assert_eq!(std::fs::read(&checkpoint).unwrap(), before);
+    assert!(!out.join("model").exists(), "no model from a diverged run");
+    drop(trainer);
+    let resumed = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
+    assert_eq!(resumed.resumed_from(), 2);
+    for (name, var) in resumed.model().nets().varmap().data().lock().unwrap().iter() {
+        let values = var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert!(values.iter().all(|v| v.is_finite()), "{name}");
+    }
 }

@@ -62,7 +62,7 @@ pub enum RefineError {
         "the refinement loss became {loss} at step {step} (lr {lr:e}); lower the learning rate"
     )]
     Diverged {
-        /// The step.
+        /// The step (1-based, as in the loss log).
         step: u64,
         /// The loss value.
         loss: f64,

@@ -272,7 +272,7 @@ impl Fitter {
         let values = terms.values()?;
         if !values.total.is_finite() {
             return Err(RefineError::Diverged {
-                step: self.step,
+                step: self.step + 1,
                 loss: values.total as f64,
                 lr: self.options.lr,
             });

@@ -1,6 +1,8 @@
-//! `cargo xtask train-identity`: trains one identity's pose model.
+//! `npr train` (and `cargo xtask train-identity`, the same code): trains one identity's pose
+//! model from a pose set, with held-out evaluation, checkpoints a killed run resumes from, and
+//! a picture of held-out transfers.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -11,9 +13,7 @@ use npr_pipeline::{
     EvalPoses, PoseSetSource, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe,
 };
 
-use crate::workspace_root;
-
-/// Options of `cargo xtask train-identity`.
+/// Options of `npr train` and `cargo xtask train-identity`.
 #[derive(Args, Debug, Clone)]
 pub struct TrainArgs {
     /// The source identity's poses: a folder of OBJ files (see --template), a glTF/GLB with
@@ -69,7 +69,9 @@ pub struct TrainArgs {
     /// Seed of the initialization and the pose order (same seed, same model).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder (default target/train/<set>-<variant>).
+    /// Output folder (default <train folder>/<set>-<variant>: `npr-train/` under the current
+    /// folder for `npr train`, the workspace's `target/train/` for `cargo xtask
+    /// train-identity`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Evaluate on the held-out poses every N steps (0: only at the end).
@@ -103,7 +105,8 @@ pub fn nets_config(name: &str) -> Result<NetsConfig> {
     })
 }
 
-pub(crate) fn parse_sampling(name: &str) -> Result<SamplingFrame, String> {
+/// `--sampling`: `posed` or `rest`.
+pub fn parse_sampling(name: &str) -> Result<SamplingFrame, String> {
     match name {
         "posed" => Ok(SamplingFrame::Posed),
         "rest" => Ok(SamplingFrame::Rest),
@@ -180,8 +183,9 @@ pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
     })
 }
 
-/// Runs the training described by `args`; returns the output folder.
-pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
+/// Runs the training described by `args`, into `args.out` or else
+/// `default_root/<set>-<variant>`; returns the output folder.
+pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> {
     let start = Instant::now();
     let data = train_data(args)?;
     let options = TrainOptions {
@@ -197,7 +201,7 @@ pub fn train_identity(args: &TrainArgs) -> Result<PathBuf> {
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {
-        workspace_root().join("target/train").join(format!(
+        default_root.join(format!(
             "{}-{}",
             run_name(args, &data),
             args.variant
