@@ -17,9 +17,9 @@ use npr_refine::Refinement;
 use npr_render::View;
 
 use crate::eval_body::EvalRunArgs;
-use npr_cli::pictures::{Row, write_rows};
 use crate::refine::{describe, fit_or_reuse};
 use crate::workspace_root;
+use npr_cli::pictures::{Row, write_rows};
 
 /// Options of `cargo xtask eval-animals`.
 #[derive(Args, Debug)]

@@ -18,9 +18,9 @@ use npr_refine::{FitOptions, Refinement};
 use npr_render::View;
 use serde::{Deserialize, Serialize};
 
-use npr_cli::pictures::{Row, write_rows};
 use crate::refine::fit_or_reuse;
 use crate::workspace_root;
+use npr_cli::pictures::{Row, write_rows};
 
 /// Options of `cargo xtask eval-body`.
 #[derive(Args, Debug)]

@@ -201,11 +201,7 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {
-        default_root.join(format!(
-            "{}-{}",
-            run_name(args, &data),
-            args.variant
-        ))
+        default_root.join(format!("{}-{}", run_name(args, &data), args.variant))
     });
     println!(
         "training the {} variant on {} ({} poses, {} vertices, {} faces; {} held out, {} targets), \

@@ -210,12 +210,12 @@ impl LatentDiffusion {
         let path = dir.join(CONFIG_FILE);
         let text = serde_json::to_string_pretty(&stored).map_err(DiffusionError::json(&path))?;
         std::fs::write(&path, text).map_err(DiffusionError::io(&path))?;
-        self.varmap.save(dir.join(WEIGHTS_FILE))?;
+        npr_nets::save_varmap(&self.varmap, &dir.join(WEIGHTS_FILE))?;
         let mut tensors = self.stats.tensors();
         if let Some(a) = &self.anchors {
             tensors.insert(ANCHORS.into(), a.clone());
         }
-        candle_core::safetensors::save(&tensors, dir.join(STATS_FILE))?;
+        npr_nets::save_tensors(&tensors, &dir.join(STATS_FILE))?;
         Ok(())
     }
 
@@ -245,6 +245,7 @@ impl LatentDiffusion {
         let stored: StoredConfig =
             serde_json::from_value(value).map_err(DiffusionError::json(&path))?;
         let stats_path = dir.join(STATS_FILE);
+        npr_nets::verify_tensors(&stats_path)?;
         let mut tensors: std::collections::HashMap<String, Tensor> =
             candle_core::safetensors::load(&stats_path, device)
                 .map_err(|e| bad(&stats_path, format!("cannot read the statistics ({e})")))?;
@@ -266,6 +267,7 @@ impl LatentDiffusion {
         let stats = LatentStats::from_tensors(&mut tensors, stored.shape.dim, device)?;
         let model = Self::build(stored.config, stored.shape, stats, anchors, 0, device)?;
         let weights = dir.join(WEIGHTS_FILE);
+        npr_nets::verify_tensors(&weights)?;
         let mut varmap = model.varmap.clone();
         let expected = varmap.all_vars().len();
         let found = candle_core::safetensors::load(&weights, device)

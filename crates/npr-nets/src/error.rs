@@ -71,6 +71,28 @@ pub enum NetsError {
         /// The cause.
         source: std::io::Error,
     },
+    /// Writing a tensor file failed (a full disk, a read-only folder).
+    #[error(
+        "{}: writing failed: {message}; free some space or choose a writable output folder",
+        path.display()
+    )]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        message: String,
+    },
+    /// A tensor file is truncated or damaged ([`crate::verify_tensors`]).
+    #[error(
+        "{}: {message}; restore the file from a copy, or delete it and train again",
+        path.display()
+    )]
+    CorruptFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// Another live process holds the lock on an output folder ([`crate::FolderLock`]).
     #[error(
         "{}: another run is writing to this folder ({holder}); wait for it to finish or choose \

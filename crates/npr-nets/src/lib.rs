@@ -50,6 +50,7 @@ mod lock;
 mod memo;
 mod model;
 mod optim;
+mod tensor_file;
 mod tokens;
 
 pub mod layers;
@@ -67,4 +68,5 @@ pub use latent::PoseLatent;
 pub use lock::FolderLock;
 pub use model::{CHECKPOINT_FORMAT, PoseNets};
 pub use optim::{Adam, AdamConfig};
+pub use tensor_file::{CHECKSUM_KEY, save_tensors, save_varmap, verify_tensors};
 pub use tokens::Tokens;

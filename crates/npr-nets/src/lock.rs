@@ -53,12 +53,13 @@ impl FolderLock {
                     holder: holder.trim().to_owned(),
                 });
             }
-            Err(std::fs::TryLockError::Error(source)) => return Err(NetsError::Io { path, source }),
+            Err(std::fs::TryLockError::Error(source)) => {
+                return Err(NetsError::Io { path, source });
+            }
         }
         // Who holds it, for the message a refused run prints; the lock itself is the flock.
         file.set_len(0).map_err(io(&path))?;
-        writeln!(file, "pid {} since {}", std::process::id(), unix_time())
-            .map_err(io(&path))?;
+        writeln!(file, "pid {} since {}", std::process::id(), unix_time()).map_err(io(&path))?;
         Ok(Self { _file: file, path })
     }
 

@@ -100,7 +100,7 @@ impl PoseNets {
             path: json_path,
             source,
         })?;
-        self.varmap.save(weights)?;
+        crate::save_varmap(&self.varmap, weights)?;
         Ok(())
     }
 
@@ -135,6 +135,7 @@ impl PoseNets {
                 source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
             });
         }
+        crate::verify_tensors(weights)?;
         let stored: BTreeMap<String, candle_core::Tensor> =
             candle_core::safetensors::load(weights, device)?
                 .into_iter()

@@ -117,8 +117,7 @@ impl Adam {
             tensors.insert(format!("m.{name}"), slot.m.clone());
             tensors.insert(format!("v.{name}"), slot.v.clone());
         }
-        candle_core::safetensors::save(&tensors, path)?;
-        Ok(())
+        crate::save_tensors(&tensors, path)
     }
 
     /// Restores moments saved by [`Adam::save`] and the step count; every parameter must be
@@ -129,6 +128,7 @@ impl Adam {
             Some(slot) => slot.var.device().clone(),
             None => return Ok(()),
         };
+        crate::verify_tensors(path)?;
         let mut stored = candle_core::safetensors::load(path, &device)?;
         let (mut missing, mut mismatched) = (Vec::new(), Vec::new());
         let mut restored = Vec::with_capacity(2 * self.slots.len());

@@ -179,7 +179,7 @@ fn write_latents(dir: &Path, latents: &[PoseLatent], fingerprint: &str) -> Resul
     if let Some(a) = latents.first().and_then(PoseLatent::separate_anchors) {
         tensors.insert("anchors".into(), a.clone());
     }
-    candle_core::safetensors::save(&tensors, dir.join(LATENTS_FILE))?;
+    npr_nets::save_tensors(&tensors, &dir.join(LATENTS_FILE))?;
     let info = LatentsInfo {
         poses: fingerprint.into(),
         count: latents.len(),
@@ -197,6 +197,7 @@ fn read_latents(dir: &Path, fingerprint: &str, device: &Device) -> Result<Option
     if info.poses != fingerprint {
         return Ok(None);
     }
+    npr_nets::verify_tensors(&dir.join(LATENTS_FILE))?;
     let mut t = candle_core::safetensors::load(dir.join(LATENTS_FILE), device)?;
     let mut take = |name: &str| {
         t.remove(name).ok_or_else(|| PipelineError::BadCheckpoint {

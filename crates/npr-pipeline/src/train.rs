@@ -440,7 +440,9 @@ impl Trainer {
                 .extractor()
                 .forward(&ex.tokens, &ex.plan)?;
             let latent = self.jitter_anchors(latent, slot as u64)?;
-            let out = self.model.applier_output(&latent, self.model.source(), false)?;
+            let out = self
+                .model
+                .applier_output(&latent, self.model.source(), false)?;
             // A sum, not a max: NaN propagates through every addition.
             if !out.sum_all()?.to_scalar::<f32>()?.is_finite() {
                 return Ok(None);
@@ -452,7 +454,9 @@ impl Trainer {
                 None => loss,
             });
         }
-        Ok(Some((total.expect("batch is at least 1") / indices.len() as f64)?))
+        Ok(Some(
+            (total.expect("batch is at least 1") / indices.len() as f64)?,
+        ))
     }
 
     /// `latent` with its anchors moved by `anchor_jitter` applier length scales of Gaussian

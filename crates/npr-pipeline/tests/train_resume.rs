@@ -283,8 +283,21 @@ fn a_nan_loss_stops_training_and_keeps_the_last_checkpoint() {
     drop(trainer);
     let resumed = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
     assert_eq!(resumed.resumed_from(), 2);
-    for (name, var) in resumed.model().nets().varmap().data().lock().unwrap().iter() {
-        let values = var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    for (name, var) in resumed
+        .model()
+        .nets()
+        .varmap()
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+    {
+        let values = var
+            .as_tensor()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
         assert!(values.iter().all(|v| v.is_finite()), "{name}");
     }
 }

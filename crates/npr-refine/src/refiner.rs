@@ -198,7 +198,7 @@ impl Refinement {
         let json_path = Self::config_path(weights);
         let text = serde_json::to_string_pretty(&meta).map_err(RefineError::json(&json_path))?;
         std::fs::write(&json_path, text).map_err(RefineError::io(&json_path))?;
-        self.varmap.save(weights)?;
+        npr_nets::save_varmap(&self.varmap, weights)?;
         Ok(())
     }
 
@@ -224,6 +224,7 @@ impl Refinement {
             serde_json::from_value(value).map_err(RefineError::json(&json_path))?;
         let mut refinement = Self::new(meta.config, 0, device)?;
         refinement.fitted_on = meta.fitted_on;
+        npr_nets::verify_tensors(weights)?;
         let stored: BTreeMap<String, Tensor> = candle_core::safetensors::load(weights, device)
             .map_err(|e| RefineError::BadCheckpoint {
                 path: weights.to_path_buf(),

@@ -1,0 +1,279 @@
+//! `npr train` under interruption, contention and a full disk, as separate processes: killed
+//! with SIGKILL at seeded random moments (inside checkpoint writes too) it resumes to the
+//! uninterrupted run's weights and log bit for bit; a second run on a busy output folder is
+//! refused and a killed run's lock is taken over; a checkpoint write that runs out of space
+//! fails with an error naming the file and leaves the previous checkpoint loadable.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use candle_core::Device;
+use npr_nets::PoseNets;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// 14 training poses of a 1229-vertex body (and 2 held out): a step takes a fraction of a
+/// second, so a run is mostly start-up, steps and checkpoint writes.
+fn poses() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/body/test-00.poseset.gz")
+}
+
+/// `npr train` on [`poses`] for `steps` steps into `out`, a checkpoint after every step.
+fn train(out: &Path, steps: u64) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_npr"));
+    cmd.args(["train", "--poses"])
+        .arg(poses())
+        .args([
+            "--held-out",
+            "2",
+            "--eval-every",
+            "5",
+            "--checkpoint-every",
+            "1",
+        ])
+        .args([
+            "--steps",
+            &steps.to_string(),
+            "--seed",
+            "3",
+            "--quiet",
+            "--out",
+        ])
+        .arg(out)
+        .env("RUST_BACKTRACE", "0");
+    cmd
+}
+
+fn run_to_end(mut cmd: Command) {
+    let o = cmd.output().unwrap();
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// The final weights and configuration, and the log without its wall-clock field.
+fn result(out: &Path) -> (Vec<u8>, Vec<u8>, Vec<serde_json::Value>) {
+    let model = out.join("model");
+    let log = std::fs::read_to_string(out.join("train-log.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("train_seconds");
+            v
+        })
+        .collect();
+    (
+        std::fs::read(model.join("nets.safetensors")).unwrap(),
+        std::fs::read(model.join("nets.json")).unwrap(),
+        log,
+    )
+}
+
+/// The checkpoint `checkpoints/latest` names, checked whole: its state parses, its networks load
+/// and its optimizer moments are a complete safetensors file. `None` before the first one.
+fn latest_checkpoint(out: &Path) -> Option<(PathBuf, u64)> {
+    let root = out.join("checkpoints");
+    let name = std::fs::read_to_string(root.join("latest")).ok()?;
+    let dir = root.join(name.trim());
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap())
+            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    PoseNets::load(&dir.join("nets.safetensors"), &Device::Cpu)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let adam = std::fs::read(dir.join("adam.safetensors")).unwrap();
+    safetensors::SafeTensors::deserialize(&adam)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    Some((dir, state["step"].as_u64().unwrap()))
+}
+
+/// Whether a write was under way when the run died: a temporary sibling left in `checkpoints/`.
+fn write_in_progress(out: &Path) -> bool {
+    std::fs::read_dir(out.join("checkpoints")).is_ok_and(|entries| {
+        entries
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .any(|n| n.ends_with(".tmp") || n.ends_with(".old"))
+    })
+}
+
+fn kill(child: &mut Child) {
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+/// Waits until `done` holds (polling), panicking after `limit`.
+fn wait_for(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < limit, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
+    // A life makes a few steps on an idle machine: enough steps that 20 lives do not finish.
+    const STEPS: u64 = 160;
+    const KILLS: usize = 20;
+    let root = tempfile::tempdir().unwrap();
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    run_to_end(train(&straight, STEPS));
+
+    let mut rng = ChaCha8Rng::seed_from_u64(20261217);
+    let (mut mid_write, mut steps_seen) = (0, Vec::new());
+    for life in 0..KILLS {
+        let mut child = train(&killed, STEPS)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(rng.random_range(150..1500)));
+        if life % 2 == 1 {
+            // Every other life dies inside a checkpoint write: as soon as a temporary sibling
+            // appears, plus up to 2 ms into the write.
+            let start = Instant::now();
+            while !write_in_progress(&killed) && start.elapsed() < Duration::from_secs(30) {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            std::thread::sleep(Duration::from_micros(rng.random_range(0..2000)));
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        kill(&mut child);
+        mid_write += usize::from(write_in_progress(&killed));
+        steps_seen.push(latest_checkpoint(&killed).map_or(0, |(_, step)| step));
+    }
+    assert_eq!(
+        steps_seen.len(),
+        KILLS,
+        "the run ended before {KILLS} kills"
+    );
+    eprintln!(
+        "{KILLS} kills, {mid_write} during a checkpoint write; checkpoint step after each: \
+         {steps_seen:?}"
+    );
+    assert!(
+        mid_write >= KILLS / 4,
+        "only {mid_write} kills fell inside a checkpoint write"
+    );
+    assert!(
+        steps_seen.windows(2).all(|w| w[0] <= w[1]),
+        "a checkpoint went backwards: {steps_seen:?}"
+    );
+    assert!(
+        *steps_seen.last().unwrap() > 0,
+        "no kill came after the first checkpoint: {steps_seen:?}"
+    );
+    run_to_end(train(&killed, STEPS));
+    let (a, b) = (result(&straight), result(&killed));
+    assert!(a.0 == b.0, "weights differ after {KILLS} kills");
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2, "logs differ");
+    assert_eq!(a.2.len(), (STEPS / 5) as usize);
+}
+
+#[test]
+fn a_second_run_on_a_busy_folder_is_refused_and_a_killed_runs_lock_is_taken_over() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let mut first = train(&out, 1000)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(Duration::from_secs(120), "the first checkpoint", || {
+        out.join("checkpoints/latest").is_file()
+    });
+    let second = train(&out, 1000).output().unwrap();
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success());
+    assert!(
+        stderr.contains("another run is writing to this folder")
+            && stderr.contains(&format!("pid {}", first.id())),
+        "{stderr}"
+    );
+    assert!(first.try_wait().unwrap().is_none(), "the first run goes on");
+    kill(&mut first);
+    // The killed run leaves its lock file but not the lock.
+    let mut third = train(&out, 1000)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(third.stdout.take().unwrap()).lines();
+    let resumed = lines
+        .by_ref()
+        .map_while(|l| l.ok())
+        .find(|l| l.starts_with("resuming from step"));
+    kill(&mut third);
+    assert!(resumed.is_some(), "the third run did not resume");
+}
+
+/// A file-size limit stands in for a full disk (`ulimit -f`, with SIGXFSZ ignored so the
+/// write fails with EFBIG instead of killing the process): the checkpoint write fails with an
+/// error naming the file, the previous checkpoint stays as it was and loads, and once space is
+/// back the run resumes to the uninterrupted result.
+#[test]
+fn a_checkpoint_write_on_a_full_disk_fails_clearly_and_keeps_the_previous_checkpoint() {
+    const STEPS: u64 = 10;
+    let root = tempfile::tempdir().unwrap();
+    let (straight, limited) = (root.path().join("straight"), root.path().join("limited"));
+    run_to_end(train(&straight, STEPS));
+
+    let mut child = train(&limited, STEPS)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(Duration::from_secs(120), "two checkpoints", || {
+        std::fs::read_to_string(limited.join("checkpoints/latest"))
+            .is_ok_and(|n| n.trim() >= "step-00000002")
+    });
+    kill(&mut child);
+    let (dir, step) = latest_checkpoint(&limited).unwrap();
+    let before: Vec<Vec<u8>> = ["state.json", "nets.safetensors", "adam.safetensors"]
+        .iter()
+        .map(|f| std::fs::read(dir.join(f)).unwrap())
+        .collect();
+    assert!(step < STEPS);
+
+    // 512 KiB: less than one network file (about 780 kB), more than the log.
+    let program = train(&limited, STEPS);
+    let args: Vec<String> = std::iter::once(program.get_program())
+        .chain(program.get_args())
+        .map(|a| format!("'{}'", a.to_str().unwrap()))
+        .collect();
+    let o = Command::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -f 512; trap '' XFSZ; exec {}",
+            args.join(" ")
+        ))
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the limited run succeeded: {stderr}");
+    assert!(
+        stderr.contains("File too large") && stderr.contains("nets.safetensors"),
+        "{stderr}"
+    );
+    let (after_dir, after_step) = latest_checkpoint(&limited).unwrap();
+    assert_eq!((&after_dir, after_step), (&dir, step));
+    for (f, bytes) in ["state.json", "nets.safetensors", "adam.safetensors"]
+        .iter()
+        .zip(&before)
+    {
+        assert!(std::fs::read(dir.join(f)).unwrap() == *bytes, "{f} changed");
+    }
+    run_to_end(train(&limited, STEPS));
+    let (a, b) = (result(&straight), result(&limited));
+    assert!(a.0 == b.0, "weights differ after the failed write");
+    assert_eq!(a.2, b.2, "logs differ");
+}
