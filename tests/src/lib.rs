@@ -5,6 +5,8 @@
 //! sparse matrices without ever building a dense `#V by #V` matrix. The tests only read committed
 //! files: neither Python nor libigl is needed to run them.
 
+pub mod fuzz;
+
 use std::collections::HashMap;
 use std::fmt;
 use std::io::Read;

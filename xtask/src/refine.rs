@@ -96,7 +96,8 @@ pub fn fit_or_reuse(
         indicatif::ProgressBar::new(options.steps)
     };
     let fit = |fresh| {
-        model.fit_refinement(model_dir, poses, target, options, fresh, |p| {
+        let resume = npr_pipeline::Resume::REFINEMENT.fresh(fresh);
+        model.fit_refinement(model_dir, poses, target, options, resume, |p| {
             bar.set_position(p.step)
         })
     };

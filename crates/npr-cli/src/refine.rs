@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use npr_pipeline::{PoseModel, PoseSetSource, TargetTemplate, open_template};
+use npr_pipeline::{PoseModel, PoseSetSource, Resume, TargetTemplate, open_template};
 use npr_refine::FitOptions;
 
 use crate::transfer::model_folder;
@@ -45,6 +45,9 @@ pub struct RefineArgs {
     /// Start over instead of resuming an interrupted fit.
     #[arg(long)]
     fresh: bool,
+    /// Steps between checkpoints of the fit (default: 25); a killed fit resumes from the last.
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
 }
 
 /// Fits and stores α for every target.
@@ -94,7 +97,9 @@ pub fn run(args: &RefineArgs) -> Result<()> {
                 poses.poses(),
                 &target,
                 options,
-                args.fresh,
+                Resume::REFINEMENT
+                    .fresh(args.fresh)
+                    .every(args.checkpoint_every),
                 |p| {
                     bar.set_position(p.step);
                     bar.set_message(format!(

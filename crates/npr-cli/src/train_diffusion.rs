@@ -9,7 +9,7 @@ use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_diffusion::{DiffusionConfig, TrainOptions};
-use npr_pipeline::{PoseModel, PoseSetSource};
+use npr_pipeline::{PoseModel, PoseSetSource, Resume};
 
 use crate::transfer::model_folder;
 
@@ -45,6 +45,9 @@ pub struct TrainDiffusionArgs {
     /// Start over instead of resuming an interrupted run.
     #[arg(long)]
     fresh: bool,
+    /// Steps between checkpoints (default: 100); a killed run resumes from the last.
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
 }
 
 /// Trains and stores the diffusion model.
@@ -92,13 +95,21 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         .expect("valid template"),
     );
     let trained = model
-        .train_diffusion(&model_dir, poses.poses(), options, args.fresh, |l| {
-            bar.set_position(l.step);
-            bar.set_message(format!(
-                "keypoints {:.4} features {:.4}",
-                l.keypoints, l.features
-            ));
-        })
+        .train_diffusion(
+            &model_dir,
+            poses.poses(),
+            options,
+            Resume::DIFFUSION
+                .fresh(args.fresh)
+                .every(args.checkpoint_every),
+            |l| {
+                bar.set_position(l.step);
+                bar.set_message(format!(
+                    "keypoints {:.4} features {:.4}",
+                    l.keypoints, l.features
+                ));
+            },
+        )
         .context("training the diffusion model")?;
     bar.finish_and_clear();
     let window = |from: usize, to: usize| {

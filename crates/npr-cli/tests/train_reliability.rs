@@ -277,3 +277,163 @@ fn a_checkpoint_write_on_a_full_disk_fails_clearly_and_keeps_the_previous_checkp
     assert!(a.0 == b.0, "weights differ after the failed write");
     assert_eq!(a.2, b.2, "logs differ");
 }
+
+/// `npr` with `args`, quiet about its progress.
+fn npr(args: &[&str], paths: &[(&str, &Path)]) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_npr"));
+    cmd.args(args).env("RUST_BACKTRACE", "0");
+    for (flag, path) in paths {
+        cmd.arg(flag).arg(path);
+    }
+    cmd
+}
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+/// Every file of `dir` (not below it), by name.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| {
+            let e = e.unwrap();
+            e.file_type().unwrap().is_file().then(|| {
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// A model folder trained for two steps, copied to `copies` (their `model/`).
+fn trained_model(root: &Path, copies: &[&Path]) {
+    let base = root.join("base");
+    run_to_end(train(&base, 2));
+    for copy in copies {
+        let dest = copy.join("model");
+        std::fs::create_dir_all(&dest).unwrap();
+        for (name, bytes) in files(&base.join("model")) {
+            std::fs::write(dest.join(name), bytes).unwrap();
+        }
+    }
+}
+
+/// Kills `command(dir)` `KILLS` times at seeded moments in `window` (every other life inside a
+/// write of `checkpoint_parent`'s checkpoint), resumes it to the end, and checks that `result`
+/// then holds what an uninterrupted run wrote there, byte for byte. Returns the kills that fell
+/// inside a checkpoint write.
+fn killed_fit_equals_straight(
+    straight: &Path,
+    killed: &Path,
+    command: impl Fn(&Path) -> Command,
+    result: impl Fn(&Path) -> PathBuf,
+    window: std::ops::Range<u64>,
+) -> usize {
+    const KILLS: usize = 20;
+    run_to_end(command(straight));
+    let checkpoint_parent = result(killed);
+    let writing = || {
+        std::fs::read_dir(&checkpoint_parent).is_ok_and(|entries| {
+            entries
+                .filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .any(|n| n.ends_with(".tmp") || n.ends_with(".old"))
+        })
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(20261218);
+    let mut mid_write = 0;
+    for life in 0..KILLS {
+        let mut child = command(killed)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(rng.random_range(window.clone())));
+        if life % 2 == 1 {
+            let start = Instant::now();
+            while !writing() && start.elapsed() < Duration::from_secs(30) {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            std::thread::sleep(Duration::from_micros(rng.random_range(0..2000)));
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the fit ended before {KILLS} kills (life {life})"
+        );
+        kill(&mut child);
+        mid_write += usize::from(writing());
+    }
+    run_to_end(command(killed));
+    let (a, b) = (files(&result(straight)), files(&result(killed)));
+    let names = |f: &[(String, Vec<u8>)]| f.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&a), names(&b));
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs after {KILLS} kills");
+    }
+    mid_write
+}
+
+#[test]
+fn a_refinement_fit_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
+    let root = tempfile::tempdir().unwrap();
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    trained_model(root.path(), &[&straight, &killed]);
+    let target = assets().join("body/test-10.poseset.gz");
+    let mid_write = killed_fit_equals_straight(
+        &straight,
+        &killed,
+        |dir| {
+            npr(
+                &["refine", "--steps", "60", "--checkpoint-every", "1"],
+                &[
+                    ("--model", &dir.join("model")),
+                    ("--target", &target),
+                    ("--poses", &poses()),
+                ],
+            )
+        },
+        |dir| dir.join("model/refined/test-10"),
+        300..2500,
+    );
+    eprintln!("refinement: 20 kills, {mid_write} inside a checkpoint write");
+    assert!(
+        mid_write >= 5,
+        "only {mid_write} kills inside a checkpoint write"
+    );
+}
+
+#[test]
+fn a_diffusion_training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
+    let root = tempfile::tempdir().unwrap();
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    trained_model(root.path(), &[&straight, &killed]);
+    let mid_write = killed_fit_equals_straight(
+        &straight,
+        &killed,
+        |dir| {
+            npr(
+                &[
+                    "train-diffusion",
+                    "--steps",
+                    "1500",
+                    "--batch",
+                    "4",
+                    "--checkpoint-every",
+                    "1",
+                ],
+                &[("--model", &dir.join("model")), ("--poses", &poses())],
+            )
+        },
+        |dir| dir.join("model/diffusion"),
+        300..2500,
+    );
+    eprintln!("diffusion: 20 kills, {mid_write} inside a checkpoint write");
+    assert!(
+        mid_write >= 5,
+        "only {mid_write} kills inside a checkpoint write"
+    );
+}

@@ -35,7 +35,7 @@ pub const CACHE_MAGIC: [u8; 8] = *b"NPRPOSE\0";
 /// The format version this build reads and writes.
 pub const CACHE_VERSION: u32 = 1;
 
-const HEADER_LEN: usize = 80;
+pub(crate) const HEADER_LEN: usize = 80;
 const CHECKSUM_LEN: usize = 4;
 
 impl PoseSet {
@@ -184,28 +184,26 @@ fn swap_words(bytes: &mut [u8], word: usize) {
     }
 }
 
-pub(crate) fn decode(path: &Path, bytes: &[u8]) -> Result<PoseSet> {
-    let malformed = |message: String| DataError::CacheMalformed {
-        path: path.to_path_buf(),
-        message,
-    };
-    if bytes.len() < CACHE_MAGIC.len() || bytes[..8] != CACHE_MAGIC {
+/// The length of the whole cache file that the header in `head` (its first [`HEADER_LEN`]
+/// bytes or more) implies, after checking the magic and the version; the counts are checked
+/// for overflow, so a header claiming 10¹² vertices yields a length the caller can compare
+/// with what it has before allocating anything.
+pub(crate) fn implied_len(path: &Path, head: &[u8]) -> Result<u64> {
+    if head.len() < CACHE_MAGIC.len() || head[..8] != CACHE_MAGIC {
         return Err(DataError::CacheBadMagic {
             path: path.to_path_buf(),
-            found: bytes[..bytes.len().min(8)].to_vec(),
+            found: head[..head.len().min(8)].to_vec(),
         });
     }
-    let truncated = |expected: u64| DataError::CacheTruncated {
-        path: path.to_path_buf(),
-        expected,
-        actual: bytes.len() as u64,
-    };
-    if bytes.len() < HEADER_LEN + CHECKSUM_LEN {
-        return Err(truncated((HEADER_LEN + CHECKSUM_LEN) as u64));
+    if head.len() < HEADER_LEN {
+        return Err(DataError::CacheTruncated {
+            path: path.to_path_buf(),
+            expected: (HEADER_LEN + CHECKSUM_LEN) as u64,
+            actual: head.len() as u64,
+        });
     }
-    let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
-    let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
-    let f64_at = |o: usize| f64::from_bits(u64_at(o));
+    let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().expect("4 bytes"));
+    let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().expect("8 bytes"));
     let version = u32_at(8);
     if version != CACHE_VERSION {
         return Err(DataError::CacheVersion {
@@ -214,20 +212,36 @@ pub(crate) fn decode(path: &Path, bytes: &[u8]) -> Result<PoseSet> {
             expected: CACHE_VERSION,
         });
     }
-    let flags = u32_at(12);
     let (nv, nf, np, names_len) = (u64_at(16), u64_at(24), u64_at(32), u64_at(40));
-    let expected = (|| {
+    (|| {
         let positions = nv.checked_mul(24)?.checked_mul(np.checked_add(1)?)?;
         (HEADER_LEN as u64 + CHECKSUM_LEN as u64)
             .checked_add(names_len)?
             .checked_add(nf.checked_mul(12)?)?
             .checked_add(positions)
     })()
-    .ok_or_else(|| {
-        malformed(format!(
-            "counts overflow ({nv} vertices, {nf} faces, {np} poses)"
-        ))
-    })?;
+    .ok_or_else(|| DataError::CacheMalformed {
+        path: path.to_path_buf(),
+        message: format!("counts overflow ({nv} vertices, {nf} faces, {np} poses)"),
+    })
+}
+
+pub(crate) fn decode(path: &Path, bytes: &[u8]) -> Result<PoseSet> {
+    let malformed = |message: String| DataError::CacheMalformed {
+        path: path.to_path_buf(),
+        message,
+    };
+    let truncated = |expected: u64| DataError::CacheTruncated {
+        path: path.to_path_buf(),
+        expected,
+        actual: bytes.len() as u64,
+    };
+    let expected = implied_len(path, bytes)?;
+    let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
+    let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
+    let f64_at = |o: usize| f64::from_bits(u64_at(o));
+    let flags = u32_at(12);
+    let (nv, nf, np, names_len) = (u64_at(16), u64_at(24), u64_at(32), u64_at(40));
     if expected != bytes.len() as u64 {
         return Err(truncated(expected));
     }
@@ -281,13 +295,23 @@ pub(crate) fn decode(path: &Path, bytes: &[u8]) -> Result<PoseSet> {
     let template_name = names.next().expect("checked count");
     let template_positions: Vec<DVec3> = get_pod(&bytes[cursor..cursor + block]);
     cursor += block;
-    let template = TriMesh::new(template_name, template_positions, faces)?;
+    // A set that passes the checksum but not the mesh checks was damaged before it was
+    // checksummed (or written by something else): the file is named, not just the mesh.
+    let invalid = |e: &dyn std::fmt::Display| malformed(e.to_string());
+    let template =
+        TriMesh::new(template_name, template_positions, faces).map_err(|e| invalid(&e))?;
     let mut poses = Vec::with_capacity(np);
     for name in names {
         let positions: Vec<DVec3> = get_pod(&bytes[cursor..cursor + block]);
         cursor += block;
-        poses.push(template.with_positions(name, positions)?);
+        poses.push(
+            template
+                .with_positions(name, positions)
+                .map_err(|e| invalid(&e))?,
+        );
     }
     debug_assert_eq!(cursor, body);
-    Ok(PoseSet::new(set_name, template, poses)?.with_transform(transform))
+    Ok(PoseSet::new(set_name, template, poses)
+        .map_err(|e| invalid(&e))?
+        .with_transform(transform))
 }

@@ -31,13 +31,42 @@ impl PoseSet {
     }
 
     /// Reads a cache written by [`write_cache_gz`](Self::write_cache_gz).
+    ///
+    /// The header is decompressed first and the length it implies checked against what the
+    /// compressed file can hold (deflate expands at most about 1032 to 1), so a header claiming
+    /// 10¹² vertices is refused before anything is allocated; the rest is read only as far as
+    /// that length.
     pub fn read_cache_gz(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let file = std::fs::File::open(path).map_err(DataError::io(path))?;
+        let compressed = file.metadata().map_err(DataError::io(path))?.len();
+        let mut decoder = GzDecoder::new(std::io::BufReader::new(file));
         let mut bytes = Vec::new();
-        GzDecoder::new(file)
+        (&mut decoder)
+            .take(crate::cache::HEADER_LEN as u64)
+            .read_to_end(&mut bytes)
+            .map_err(DataError::io(path))?;
+        let implied = crate::cache::implied_len(path, &bytes)?;
+        let most = compressed
+            .saturating_mul(MAX_DEFLATE_RATIO)
+            .saturating_add(1 << 16);
+        if implied > most {
+            return Err(DataError::CacheMalformed {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the header claims a {implied}-byte cache but {compressed} compressed bytes \
+                     hold at most {most}; the file is damaged: rebuild it"
+                ),
+            });
+        }
+        // One byte past the implied length, so trailing data shows up as a length mismatch.
+        decoder
+            .take(implied - bytes.len() as u64 + 1)
             .read_to_end(&mut bytes)
             .map_err(DataError::io(path))?;
         crate::cache::decode(path, &bytes)
     }
 }
+
+/// The largest expansion deflate allows (RFC 1951: a 258-byte match in about 2 bits), rounded up.
+const MAX_DEFLATE_RATIO: u64 = 1032;

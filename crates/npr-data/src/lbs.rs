@@ -226,11 +226,27 @@ pub fn read_dmat(path: &Path) -> Result<(usize, usize, Vec<f64>)> {
             )
         })?;
     let (cols, rows) = (dims[0], dims[1]);
-    let mut values = Vec::with_capacity(rows * cols);
+    // Every value takes at least two bytes of text (a digit and a separator), so a header
+    // claiming more is refused before anything is allocated for it.
+    let count = rows
+        .checked_mul(cols)
+        .filter(|&n| n <= text.len() / 2)
+        .ok_or_else(|| {
+            DataError::parse(
+                path,
+                1,
+                format!(
+                    "header `{header}` claims a {rows} by {cols} matrix, more values than the \
+                     {}-byte file can hold; is the header or the file damaged?",
+                    text.len()
+                ),
+            )
+        })?;
+    let mut values = Vec::with_capacity(count);
     for (i, line) in lines {
         values.extend(numbers(path, i + 1, line)?);
     }
-    if values.len() != rows * cols {
+    if values.len() != count {
         return Err(DataError::parse(
             path,
             0,

@@ -108,6 +108,45 @@ fn corrupted_cache_is_rejected() {
     ));
 }
 
+/// A gzip cache whose header claims 10¹² vertices (checksum and all else intact) is refused
+/// from its header, before the 24 TB it implies are read or allocated; so is one whose
+/// stream holds more than the header says.
+#[test]
+fn gzip_cache_claiming_more_than_it_holds_is_refused_before_reading() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("torus.poseset");
+    generated_set(2).write_cache(&plain).unwrap();
+    let gzip = |bytes: &[u8], name: &str| {
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        enc.write_all(bytes).unwrap();
+        let path = dir.path().join(name);
+        std::fs::write(&path, enc.finish().unwrap()).unwrap();
+        PoseSet::read_cache_gz(&path)
+    };
+    let good = std::fs::read(&plain).unwrap();
+    assert!(gzip(&good, "good.poseset.gz").is_ok());
+
+    let mut huge = good.clone();
+    huge[16..24].copy_from_slice(&1_000_000_000_000u64.to_le_bytes());
+    let body = huge.len() - 4;
+    let crc = crc32fast::hash(&huge[..body]);
+    huge[body..].copy_from_slice(&crc.to_le_bytes());
+    let err = gzip(&huge, "huge.poseset.gz").unwrap_err();
+    assert!(
+        matches!(&err, DataError::CacheMalformed { message, .. } if message.contains("compressed bytes")),
+        "{err}"
+    );
+
+    let mut long = good.clone();
+    long.extend_from_slice(&[0; 1000]);
+    let err = gzip(&long, "long.poseset.gz").unwrap_err();
+    assert!(
+        matches!(err, DataError::CacheTruncated { actual, .. } if actual as usize == good.len() + 1),
+        "{err}"
+    );
+}
+
 #[test]
 fn load_or_build_builds_once() {
     let dir = tempfile::tempdir().unwrap();

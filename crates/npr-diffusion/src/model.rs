@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use candle_core::{Device, Tensor};
-use candle_nn::VarMap;
+use candle_nn::{VarBuilder, VarMap};
 use npr_nets::SeededInit;
 use serde::{Deserialize, Serialize};
 
@@ -89,6 +89,23 @@ impl LatentDiffusion {
         )
     }
 
+    /// The two denoisers of `config` for latents of `shape`, parameters from `vb`.
+    fn networks(
+        config: DiffusionConfig,
+        shape: LatentShape,
+        vb: VarBuilder,
+    ) -> Result<(KeypointDiffusion, FeatureDiffusion)> {
+        let keypoints =
+            KeypointDiffusion::new(config.keypoint_denoiser, shape.anchored, vb.pp("keypoints"))?;
+        let features = FeatureDiffusion::new(
+            config.feature_denoiser,
+            shape.dim,
+            shape.anchored,
+            vb.pp("features"),
+        )?;
+        Ok((keypoints, features))
+    }
+
     fn build(
         config: DiffusionConfig,
         shape: LatentShape,
@@ -99,14 +116,10 @@ impl LatentDiffusion {
     ) -> Result<Self> {
         config.validate()?;
         let varmap = VarMap::new();
-        let vb = SeededInit::var_builder(&varmap, seed, device);
-        let keypoints =
-            KeypointDiffusion::new(config.keypoint_denoiser, shape.anchored, vb.pp("keypoints"))?;
-        let features = FeatureDiffusion::new(
-            config.feature_denoiser,
-            shape.dim,
-            shape.anchored,
-            vb.pp("features"),
+        let (keypoints, features) = Self::networks(
+            config,
+            shape,
+            SeededInit::var_builder(&varmap, seed, device),
         )?;
         let standardized_anchors = anchors
             .as_ref()
@@ -265,8 +278,14 @@ impl LatentDiffusion {
             ));
         }
         let stats = LatentStats::from_tensors(&mut tensors, stored.shape.dim, device)?;
-        let model = Self::build(stored.config, stored.shape, stats, anchors, 0, device)?;
         let weights = dir.join(WEIGHTS_FILE);
+        if weights.exists() {
+            stored.config.validate()?;
+            npr_nets::check_fits(&path, &weights, device, |vb| {
+                Self::networks(stored.config, stored.shape, vb)
+            })?;
+        }
+        let model = Self::build(stored.config, stored.shape, stats, anchors, 0, device)?;
         npr_nets::verify_tensors(&weights)?;
         let mut varmap = model.varmap.clone();
         let expected = varmap.all_vars().len();

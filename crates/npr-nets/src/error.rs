@@ -113,19 +113,73 @@ pub enum NetsError {
         /// The cause.
         source: serde_json::Error,
     },
-    /// A checkpoint's tensors do not match the network its configuration describes.
+    /// A configuration asks for more parameters than the weight file beside it can hold: it
+    /// is damaged or belongs to other weights (found before anything was allocated).
     #[error(
-        "{}: the checkpoint does not match its configuration: missing {missing:?}, unexpected {unexpected:?}, wrong shape or dtype {mismatched:?}",
+        "{}: the network it configures needs more parameters than the {holds} f32 values {} \
+         can hold; the configuration is damaged or belongs to other weights",
+        config.display(),
         path.display()
+    )]
+    ConfigExceedsWeights {
+        /// The configuration file.
+        config: PathBuf,
+        /// The weight file.
+        path: PathBuf,
+        /// The f32 values the file can hold at most.
+        holds: usize,
+    },
+    /// A weight file's tensors do not match the networks of the configuration beside it (the
+    /// `.json` file of the same stem).
+    #[error(
+        "{}: the tensors do not match the configuration in {}: missing {}, unexpected {}, wrong \
+         shape or dtype {}; the two files come from different runs or one of them is damaged",
+        path.display(),
+        path.with_extension("json").display(),
+        brief(&tensors.missing),
+        brief(&tensors.unexpected),
+        brief(&tensors.mismatched)
     )]
     CheckpointMismatch {
         /// The safetensors file.
         path: PathBuf,
-        /// Parameters the network has and the file lacks.
-        missing: Vec<String>,
-        /// Tensors in the file the network does not have.
-        unexpected: Vec<String>,
-        /// `name: expected … found …` for every tensor of the wrong shape or dtype.
-        mismatched: Vec<String>,
+        /// What differs (boxed: the error stays small on the happy path).
+        tensors: Box<TensorMismatch>,
     },
+    /// Stored optimizer moments do not match the parameters of the networks being trained.
+    #[error(
+        "{}: the optimizer moments do not match the networks being trained: missing {}, \
+         unexpected {}, wrong shape or dtype {}; the checkpoint holds another run's state",
+        path.display(),
+        brief(&tensors.missing),
+        brief(&tensors.unexpected),
+        brief(&tensors.mismatched)
+    )]
+    MomentsMismatch {
+        /// The safetensors file.
+        path: PathBuf,
+        /// What differs, by moment name (`m.<parameter>`, `v.<parameter>`).
+        tensors: Box<TensorMismatch>,
+    },
+}
+
+/// How stored tensors differ from the ones expected, by name.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct TensorMismatch {
+    /// Expected and absent from the file.
+    pub missing: Vec<String>,
+    /// In the file and not expected.
+    pub unexpected: Vec<String>,
+    /// `name: expected … found …` for every tensor of the wrong shape or dtype.
+    pub mismatched: Vec<String>,
+}
+
+/// The first three entries of a list and how many more, so an error stays readable when a
+/// whole network mismatches.
+fn brief(items: &[String]) -> String {
+    match items.len() {
+        0 => "none".into(),
+        n if n <= 3 => items.join(", "),
+        n => format!("{} and {} more", items[..3].join(", "), n - 3),
+    }
 }

@@ -41,6 +41,7 @@
 
 mod applier;
 mod atomic;
+mod budget;
 mod config;
 mod error;
 mod extractor;
@@ -57,11 +58,12 @@ pub mod layers;
 
 pub use applier::{PoseApplier, QUERY_BLOCK};
 pub use atomic::{recover_dir, write_dir_atomically};
+pub use budget::check_fits;
 pub use config::{
     ApplierConfig, ApplierOutput, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig,
     SamplingFrame, TokenKind, TransitionKind,
 };
-pub use error::{NetsError, Result};
+pub use error::{NetsError, Result, TensorMismatch};
 pub use extractor::{ExtractorPlan, PoseExtractor};
 pub use init::SeededInit;
 pub use latent::PoseLatent;

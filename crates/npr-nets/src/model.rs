@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
-use candle_nn::VarMap;
+use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
 use crate::init::SeededInit;
@@ -49,13 +49,22 @@ impl PoseNets {
     pub fn new(config: NetsConfig, seed: u64, device: &Device) -> Result<Self> {
         config.validate()?;
         let varmap = VarMap::new();
-        let vb = SeededInit::var_builder(&varmap, seed, device);
+        let (extractor, applier) =
+            Self::networks(config, SeededInit::var_builder(&varmap, seed, device))?;
         Ok(Self {
             config,
-            extractor: PoseExtractor::new(config.extractor, vb.pp("extractor"))?,
-            applier: PoseApplier::new(config.applier, vb.pp("applier"))?,
+            extractor,
+            applier,
             varmap,
         })
+    }
+
+    /// g and h of `config` with their parameters from `vb`.
+    fn networks(config: NetsConfig, vb: VarBuilder) -> Result<(PoseExtractor, PoseApplier)> {
+        Ok((
+            PoseExtractor::new(config.extractor, vb.pp("extractor"))?,
+            PoseApplier::new(config.applier, vb.pp("applier"))?,
+        ))
     }
 
     /// The sizes.
@@ -128,7 +137,17 @@ impl PoseNets {
             )));
         }
         let meta: CheckpointMeta = serde_json::from_value(value).map_err(json_error)?;
-        let nets = Self::new(meta.config, 0, device)?;
+        if weights.exists() {
+            crate::check_fits(&json_path, weights, device, |vb| {
+                Self::networks(meta.config, vb)
+            })?;
+        }
+        let nets = Self::new(meta.config, 0, device).map_err(|e| match e {
+            NetsError::InvalidConfig(message) => {
+                NetsError::InvalidConfig(format!("{}: {message}", json_path.display()))
+            }
+            e => e,
+        })?;
         if !weights.exists() {
             return Err(NetsError::Io {
                 path: weights.to_path_buf(),
@@ -174,9 +193,11 @@ impl PoseNets {
         if !(missing.is_empty() && unexpected.is_empty() && mismatched.is_empty()) {
             return Err(NetsError::CheckpointMismatch {
                 path: weights.to_path_buf(),
-                missing,
-                unexpected,
-                mismatched,
+                tensors: Box::new(crate::TensorMismatch {
+                    missing,
+                    unexpected,
+                    mismatched,
+                }),
             });
         }
         for (name, t) in &stored {

@@ -122,7 +122,7 @@ impl Adam {
 
     /// Restores moments saved by [`Adam::save`] and the step count; every parameter must be
     /// present with its shape and nothing else may be stored, or the error is
-    /// [`NetsError::CheckpointMismatch`] (the state of other networks) and nothing changes.
+    /// [`NetsError::MomentsMismatch`] (the state of other networks) and nothing changes.
     pub fn load(&mut self, path: &Path, steps: u64) -> Result<()> {
         let device = match self.slots.values().next() {
             Some(slot) => slot.var.device().clone(),
@@ -150,11 +150,13 @@ impl Adam {
         unexpected.sort();
         if !(missing.is_empty() && mismatched.is_empty() && unexpected.is_empty()) {
             // The optimizer state of other networks: the caller's checkpoint must be discarded.
-            return Err(NetsError::CheckpointMismatch {
+            return Err(NetsError::MomentsMismatch {
                 path: path.to_path_buf(),
-                missing,
-                unexpected,
-                mismatched,
+                tensors: Box::new(crate::TensorMismatch {
+                    missing,
+                    unexpected,
+                    mismatched,
+                }),
             });
         }
         let mut restored = restored.into_iter();
@@ -237,19 +239,15 @@ mod tests {
         };
         make("x", 4).save(&path).unwrap();
         match make("x", 5).load(&path, 3) {
-            Err(NetsError::CheckpointMismatch { mismatched, .. }) => {
-                assert_eq!(mismatched.len(), 2, "{mismatched:?}")
+            Err(NetsError::MomentsMismatch { tensors, .. }) => {
+                assert_eq!(tensors.mismatched.len(), 2, "{tensors:?}")
             }
             other => panic!("expected a shape mismatch, got {other:?}"),
         }
         match make("y", 4).load(&path, 3) {
-            Err(NetsError::CheckpointMismatch {
-                missing,
-                unexpected,
-                ..
-            }) => {
-                assert_eq!(missing, ["m.y", "v.y"]);
-                assert_eq!(unexpected, ["m.x", "v.x"]);
+            Err(NetsError::MomentsMismatch { tensors, .. }) => {
+                assert_eq!(tensors.missing, ["m.y", "v.y"]);
+                assert_eq!(tensors.unexpected, ["m.x", "v.x"]);
             }
             other => panic!("expected missing moments, got {other:?}"),
         }

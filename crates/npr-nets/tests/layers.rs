@@ -290,12 +290,12 @@ fn checkpoint_mismatch_is_reported() {
     )
     .unwrap();
     match PoseNets::load(&path, &Device::Cpu) {
-        Err(NetsError::CheckpointMismatch {
-            missing,
-            unexpected,
-            mismatched,
-            ..
-        }) => {
+        Err(NetsError::CheckpointMismatch { tensors, .. }) => {
+            let npr_nets::TensorMismatch {
+                missing,
+                unexpected,
+                mismatched,
+            } = *tensors;
             assert!(
                 missing.iter().any(|n| n.starts_with("applier.block3")),
                 "{missing:?}"

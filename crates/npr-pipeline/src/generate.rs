@@ -79,14 +79,14 @@ impl PoseModel {
 
     /// Trains the diffusion model on the latents of `poses` ([`PoseModel::training_latents`])
     /// and stores it in `model_dir/diffusion/`. A killed run resumes from `checkpoint/` there
-    /// unless `fresh`; `progress` is called after every step. A second training on the same
+    /// as `resume` says ([`crate::Resume::DIFFUSION`] by default); `progress` is called after every step. A second training on the same
     /// model folder at the same time is refused ([`npr_nets::FolderLock`]).
     pub fn train_diffusion(
         &self,
         model_dir: &Path,
         poses: &[TriMesh],
         options: TrainOptions,
-        fresh: bool,
+        resume: crate::Resume,
         progress: impl FnMut(&StepLosses),
     ) -> Result<Trained> {
         let dir = Self::diffusion_dir(model_dir);
@@ -94,8 +94,8 @@ impl PoseModel {
         let latents = self.training_latents(model_dir, poses)?;
         let checkpoints = CheckpointPolicy {
             dir: dir.join("checkpoint"),
-            every: 100,
-            fresh,
+            every: resume.checkpoint_every,
+            fresh: resume.fresh,
         };
         let trained = npr_diffusion::train(&latents, options, Some(checkpoints), progress)?;
         let fingerprint = poses_fingerprint(poses);
@@ -274,7 +274,13 @@ mod tests {
             ..TrainOptions::small()
         };
         let trained = model
-            .train_diffusion(dir.path(), &poses, options, false, |_| {})
+            .train_diffusion(
+                dir.path(),
+                &poses,
+                options,
+                crate::Resume::DIFFUSION,
+                |_| {},
+            )
             .unwrap();
         assert_eq!(trained.log.len(), 3);
         let stored = PoseModel::diffusion_dir(dir.path());

@@ -27,6 +27,7 @@ mod inputs;
 mod model;
 mod prepared;
 mod refined;
+mod resume;
 mod target;
 mod train;
 mod variant;
@@ -39,6 +40,7 @@ pub use model::{MODEL_FORMAT, PoseModel, measured_config};
 pub use npr_nets::{Adam, AdamConfig, recover_dir, write_dir_atomically};
 pub use prepared::PreparedMesh;
 pub use refined::{REFINED_DIR, safe_file_name};
+pub use resume::Resume;
 pub use target::TargetTemplate;
 pub use train::{
     EvalPoses, LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainSummary, Trainer,

@@ -262,9 +262,13 @@ impl PoseModel {
             });
         }
         let nets = PoseNets::load(&dir.join(NETS_FILE), device)?;
-        let mut template = read_obj(dir.join(SOURCE_FILE))?;
+        let source_path = dir.join(SOURCE_FILE);
+        let mut template = read_obj(&source_path)?;
         template.set_name(info.source.clone());
-        let mut model = Self::new(nets, &template)?;
+        let mut model = Self::new(nets, &template).map_err(|e| PipelineError::BadCheckpoint {
+            path: source_path,
+            message: format!("the source template does not prepare: {e}; retrain the model"),
+        })?;
         if model.variant != info.variant {
             return Err(PipelineError::BadCheckpoint {
                 path: info_path,

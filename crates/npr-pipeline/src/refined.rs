@@ -74,7 +74,7 @@ impl PoseModel {
     /// Fits α on `target` from the latents of `poses` (the source's training poses, in the
     /// source template's own frame), with g and h frozen, and stores it in
     /// [`PoseModel::refined_dir`]`(model_dir, target.name())`. A killed fit resumes from
-    /// `checkpoint/` there unless `fresh`. `progress` is called after every step. A second fit
+    /// `checkpoint/` there as `resume` says ([`crate::Resume::REFINEMENT`] by default). `progress` is called after every step. A second fit
     /// for the same target at the same time is refused ([`npr_nets::FolderLock`]).
     pub fn fit_refinement(
         &self,
@@ -82,7 +82,7 @@ impl PoseModel {
         poses: &[TriMesh],
         target: &TargetTemplate,
         options: FitOptions,
-        fresh: bool,
+        resume: crate::Resume,
         progress: impl FnMut(&FitProgress),
     ) -> Result<Fitted> {
         let dir = Self::refined_dir(model_dir, target.name());
@@ -97,8 +97,8 @@ impl PoseModel {
         std::fs::create_dir_all(&dir).map_err(PipelineError::io(&dir))?;
         let checkpoints = Checkpoints {
             dir: dir.join("checkpoint"),
-            every: 25,
-            fresh,
+            every: resume.checkpoint_every,
+            fresh: resume.fresh,
         };
         let fitted = npr_refine::fit(
             self.nets(),
@@ -237,7 +237,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let poses = [sheared(&source, 0.4), pose.clone()];
         let fitted = model
-            .fit_refinement(dir.path(), &poses, &target, options, false, |_| {})
+            .fit_refinement(
+                dir.path(),
+                &poses,
+                &target,
+                options,
+                crate::Resume::REFINEMENT,
+                |_| {},
+            )
             .unwrap();
         let stored = PoseModel::refined_dir(dir.path(), target.name());
         assert!(stored.ends_with("refined/elephant"), "{}", stored.display());

@@ -301,3 +301,106 @@ fn a_nan_loss_stops_training_and_keeps_the_last_checkpoint() {
         assert!(values.iter().all(|v| v.is_finite()), "{name}");
     }
 }
+
+/// Damaged artefacts are refused with an error naming the file, never loaded as wrong weights:
+/// a bit flipped in the model's or a checkpoint's weights or optimizer moments (caught by the
+/// CRC-32 in their metadata), a truncated weight file, a model.json without its variant, the
+/// networks' JSON of another configuration.
+#[test]
+fn damaged_models_and_checkpoints_are_refused_naming_the_file() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let opts = TrainOptions {
+        steps: 2,
+        ..options(Variant::Jacobian)
+    };
+    let run = RunOptions {
+        checkpoint_every: 1,
+        ..RUN
+    };
+    Trainer::new(&data, opts, &out, false, &Device::Cpu)
+        .unwrap()
+        .run(&run)
+        .unwrap();
+    let model = out.join("model");
+    let checkpoint = out.join("checkpoints/step-00000002");
+    let damage = |path: &Path, f: &dyn Fn(&mut Vec<u8>)| {
+        let good = std::fs::read(path).unwrap();
+        let mut bad = good.clone();
+        f(&mut bad);
+        std::fs::write(path, &bad).unwrap();
+        good
+    };
+    let flip_middle = |b: &mut Vec<u8>| {
+        let i = b.len() / 2;
+        b[i] ^= 0x04;
+    };
+    let expect_named = |err: String, file: &str| {
+        assert!(err.contains(file), "{file}: {err}");
+    };
+
+    let weights = model.join("nets.safetensors");
+    let good = damage(&weights, &flip_middle);
+    let err = PoseModel::load(&model, &Device::Cpu).unwrap_err();
+    assert!(
+        matches!(
+            &err,
+            PipelineError::Nets(npr_nets::NetsError::CorruptFile { .. })
+        ),
+        "{err}"
+    );
+    expect_named(err.to_string(), "nets.safetensors");
+    std::fs::write(&weights, &good[..good.len() - 1000]).unwrap();
+    expect_named(
+        PoseModel::load(&model, &Device::Cpu)
+            .unwrap_err()
+            .to_string(),
+        "nets.safetensors",
+    );
+    std::fs::write(&weights, &good).unwrap();
+    PoseModel::load(&model, &Device::Cpu).unwrap();
+
+    let info = model.join("model.json");
+    let good_info = damage(&info, &|b| {
+        let mut v: serde_json::Value = serde_json::from_slice(b).unwrap();
+        v.as_object_mut().unwrap().remove("variant");
+        *b = serde_json::to_vec(&v).unwrap();
+    });
+    expect_named(
+        PoseModel::load(&model, &Device::Cpu)
+            .unwrap_err()
+            .to_string(),
+        "model.json",
+    );
+    std::fs::write(&info, good_info).unwrap();
+
+    let config = model.join("nets.json");
+    let good_config = damage(&config, &|b| {
+        let text = String::from_utf8(b.clone()).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let width = v
+            .pointer_mut("/config/extractor/token_width")
+            .unwrap_or_else(|| panic!("nets.json has no extractor token_width: {text}"));
+        *width = serde_json::json!(width.as_u64().unwrap() * 2);
+        *b = serde_json::to_vec(&v).unwrap();
+    });
+    expect_named(
+        PoseModel::load(&model, &Device::Cpu)
+            .unwrap_err()
+            .to_string(),
+        "nets.json",
+    );
+    std::fs::write(&config, good_config).unwrap();
+
+    for file in ["nets.safetensors", "adam.safetensors"] {
+        let path = checkpoint.join(file);
+        let good = damage(&path, &flip_middle);
+        let err = Trainer::new(&data, opts, &out, false, &Device::Cpu)
+            .err()
+            .unwrap_or_else(|| panic!("a flipped bit in {file} was loaded"));
+        expect_named(err.to_string(), file);
+        std::fs::write(&path, good).unwrap();
+    }
+    Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
+}

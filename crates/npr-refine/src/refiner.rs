@@ -222,6 +222,15 @@ impl Refinement {
         }
         let meta: RefinementMeta =
             serde_json::from_value(value).map_err(RefineError::json(&json_path))?;
+        meta.config
+            .validate()
+            .map_err(|e| RefineError::BadCheckpoint {
+                path: json_path.clone(),
+                message: format!("{e}; the file is damaged: fit the refinement again"),
+            })?;
+        npr_nets::check_fits(&json_path, weights, device, |vb| {
+            Refiner::new(meta.config, vb)
+        })?;
         let mut refinement = Self::new(meta.config, 0, device)?;
         refinement.fitted_on = meta.fitted_on;
         npr_nets::verify_tensors(weights)?;

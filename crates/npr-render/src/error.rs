@@ -44,6 +44,21 @@ pub enum RenderError {
         /// Its colour type and bit depth.
         detail: String,
     },
+    /// A PNG whose header claims more pixels than [`crate::MAX_PIXELS`].
+    #[error(
+        "{}: the PNG claims {width} × {height} pixels, more than the {} this reader decodes; \
+         the file is damaged or not one of npr's images",
+        path.display(),
+        crate::MAX_PIXELS
+    )]
+    PngTooLarge {
+        /// The file being read.
+        path: PathBuf,
+        /// Width from the header.
+        width: u32,
+        /// Height from the header.
+        height: u32,
+    },
     /// Per-vertex data whose length is not the mesh's vertex count.
     #[error("{mesh}: {what} has {got} entries but the mesh has {expected} vertices")]
     VertexCountMismatch {

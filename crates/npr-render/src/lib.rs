@@ -33,7 +33,7 @@ pub use error::{RenderError, Result};
 pub use grid::{Framing, GridOptions, Panel, render_grid, render_views};
 pub use image::{Image, Rgb, Rgba};
 pub use options::{BACK_FACE_COLOR, Lighting, RenderOptions, SURFACE_COLOR, Shading, Wireframe};
-pub use png_io::{read_png, write_png};
+pub use png_io::{MAX_PIXELS, read_png, write_png};
 pub use protocol::{EVAL_PROTOCOL_VERSION, EvalProtocol, IdentityFrame, ViewAngle};
 pub use raster::{Coloring, render};
 pub use view::{Orientation, View};

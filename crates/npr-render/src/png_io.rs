@@ -32,7 +32,13 @@ pub fn write_png(path: impl AsRef<Path>, image: &Image) -> Result<()> {
     writer.finish().map_err(encode)
 }
 
-/// Reads an 8-bit RGB or RGBA PNG (RGB gets an opaque alpha), `H by W` RGBA8.
+/// The most pixels [`read_png`] decodes (2²⁵, 128 MiB as RGBA8): far above any render or
+/// picture grid of npr, far below what a damaged header can claim.
+pub const MAX_PIXELS: u64 = 1 << 25;
+
+/// Reads an 8-bit RGB or RGBA PNG (RGB gets an opaque alpha), `H by W` RGBA8; fails with
+/// [`RenderError::UnsupportedPng`] for other formats and [`RenderError::PngTooLarge`] for
+/// images over [`MAX_PIXELS`].
 pub fn read_png(path: impl AsRef<Path>) -> Result<Image> {
     let path = path.as_ref();
     let decode = |source| RenderError::Decode {
@@ -50,6 +56,22 @@ pub fn read_png(path: impl AsRef<Path>) -> Result<Image> {
         path: path.to_path_buf(),
         detail,
     };
+    // Checked from the header before the pixel buffer is allocated: a damaged header claiming
+    // 65535 × 65535 pixels is refused instead of taking gigabytes.
+    let header = reader.info();
+    let (color, depth) = (header.color_type, header.bit_depth);
+    if !matches!(color, png::ColorType::Rgba | png::ColorType::Rgb) || depth != png::BitDepth::Eight
+    {
+        return Err(unsupported(format!("{color:?} at {depth:?}")));
+    }
+    let pixels = u64::from(header.width) * u64::from(header.height);
+    if pixels > MAX_PIXELS {
+        return Err(RenderError::PngTooLarge {
+            path: path.to_path_buf(),
+            width: header.width,
+            height: header.height,
+        });
+    }
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| unsupported("too large to decode".to_owned()))?;

@@ -174,8 +174,8 @@ pub enum VisionError {
     Nets {
         /// What was being done.
         context: String,
-        /// npr-nets' error.
-        source: npr_nets::NetsError,
+        /// npr-nets' error (boxed: its checkpoint-mismatch lists make it large).
+        source: Box<npr_nets::NetsError>,
     },
 }
 
@@ -200,7 +200,7 @@ impl From<npr_nets::NetsError> for VisionError {
     fn from(source: npr_nets::NetsError) -> Self {
         Self::Nets {
             context: "writing a folder atomically".into(),
-            source,
+            source: Box::new(source),
         }
     }
 }

@@ -479,6 +479,6 @@ fn interrupted(epochs_done: usize, checkpoint: &Path) -> VisionError {
 fn nets(context: &'static str) -> impl FnOnce(npr_nets::NetsError) -> VisionError {
     move |source| VisionError::Nets {
         context: context.into(),
-        source,
+        source: Box::new(source),
     }
 }
