@@ -645,7 +645,8 @@ mod tests {
 
     #[test]
     fn a_panic_and_a_hang_are_told_apart() {
-        let limit = Duration::from_millis(200);
+        // Generous: the panic hook may resolve a backtrace before the unwind is caught.
+        let limit = Duration::from_secs(20);
         assert!(matches!(run_case(limit, || Ok(())), Verdict::Accepted));
         assert!(matches!(
             run_case(limit, || Err("no".into())),
@@ -656,7 +657,7 @@ mod tests {
             Verdict::Panicked(m) if m == "boom"
         ));
         assert!(matches!(
-            run_case(limit, || {
+            run_case(Duration::from_millis(200), || {
                 std::thread::sleep(Duration::from_secs(2));
                 Ok(())
             }),

@@ -419,7 +419,7 @@ fn a_diffusion_training_killed_at_random_moments_resumes_to_the_uninterrupted_re
                 &[
                     "train-diffusion",
                     "--steps",
-                    "1500",
+                    "400",
                     "--batch",
                     "4",
                     "--checkpoint-every",

@@ -277,7 +277,13 @@ impl LatentDiffusion {
                 ),
             ));
         }
-        let stats = LatentStats::from_tensors(&mut tensors, stored.shape.dim, device)?;
+        let stats =
+            LatentStats::from_tensors(&mut tensors, stored.shape.dim, device).map_err(|e| {
+                bad(
+                    &stats_path,
+                    format!("{e}; the folder is damaged: train again"),
+                )
+            })?;
         let weights = dir.join(WEIGHTS_FILE);
         if weights.exists() {
             stored.config.validate()?;
