@@ -437,3 +437,69 @@ fn a_diffusion_training_killed_at_random_moments_resumes_to_the_uninterrupted_re
         "only {mid_write} kills inside a checkpoint write"
     );
 }
+
+/// Makes `dir` refuse new entries: `chmod 555`, or `chattr +i` for root (whom permissions do
+/// not stop). `false` when neither is possible here (the caller skips).
+fn set_read_only(dir: &Path, read_only: bool) -> bool {
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    let status = if root {
+        Command::new("chattr")
+            .arg(if read_only { "+i" } else { "-i" })
+            .arg(dir)
+            .status()
+    } else {
+        Command::new("chmod")
+            .arg(if read_only { "555" } else { "755" })
+            .arg(dir)
+            .status()
+    };
+    status.is_ok_and(|s| s.success())
+}
+
+/// A checkpoint folder that became read-only: the next checkpoint write fails with an error
+/// naming the folder, the previous checkpoint stays as it was, and once writable again the run
+/// resumes to the uninterrupted result.
+#[test]
+fn a_read_only_checkpoint_folder_fails_clearly_and_keeps_the_previous_checkpoint() {
+    const STEPS: u64 = 10;
+    let root = tempfile::tempdir().unwrap();
+    let (straight, limited) = (root.path().join("straight"), root.path().join("read-only"));
+    run_to_end(train(&straight, STEPS));
+    let mut child = train(&limited, STEPS)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(Duration::from_secs(120), "two checkpoints", || {
+        std::fs::read_to_string(limited.join("checkpoints/latest"))
+            .is_ok_and(|n| n.trim() >= "step-00000002")
+    });
+    kill(&mut child);
+    let (dir, step) = latest_checkpoint(&limited).unwrap();
+    let before = std::fs::read(dir.join("nets.safetensors")).unwrap();
+    let checkpoints = limited.join("checkpoints");
+    if !set_read_only(&checkpoints, true) {
+        eprintln!(
+            "skipped: cannot make {} read-only here",
+            checkpoints.display()
+        );
+        return;
+    }
+    let o = train(&limited, STEPS).output().unwrap();
+    assert!(set_read_only(&checkpoints, false));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the run wrote into a read-only folder");
+    assert!(
+        stderr.contains(&checkpoints.display().to_string()),
+        "the error does not name the folder: {stderr}"
+    );
+    assert_eq!(latest_checkpoint(&limited).unwrap(), (dir.clone(), step));
+    assert!(std::fs::read(dir.join("nets.safetensors")).unwrap() == before);
+    run_to_end(train(&limited, STEPS));
+    let (a, b) = (result(&straight), result(&limited));
+    assert!(a.0 == b.0, "weights differ after the failed write");
+    assert_eq!(a.2, b.2, "logs differ");
+}
