@@ -14,7 +14,9 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use npr_geom::TriMesh;
 use npr_nets::PoseLatent;
-use npr_refine::{Checkpoints, FitOptions, FitProgress, Fitted, RefineTarget, Refinement};
+use npr_refine::{
+    Checkpoints, FitOptions, FitProgress, Fitted, REFINEMENT_FILE, RefineTarget, Refinement,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::model::{read_json, write_json};
@@ -23,7 +25,6 @@ use crate::{PipelineError, PoseModel, Result, TargetTemplate};
 /// The subfolder of a model folder holding the refinements.
 pub const REFINED_DIR: &str = "refined";
 
-const WEIGHTS_FILE: &str = "refiner.safetensors";
 const FIT_FILE: &str = "fit.json";
 const LOG_FILE: &str = "loss-log.jsonl";
 
@@ -114,7 +115,7 @@ impl PoseModel {
             target: target.name().into(),
         };
         npr_nets::write_dir_atomically(&dir, |tmp| -> Result<()> {
-            fitted.refinement.save(&tmp.join(WEIGHTS_FILE))?;
+            fitted.refinement.save(&tmp.join(REFINEMENT_FILE))?;
             write_json(&tmp.join(FIT_FILE), &info)?;
             let path = tmp.join(LOG_FILE);
             let mut file = std::fs::File::create(&path).map_err(PipelineError::io(&path))?;
@@ -139,7 +140,7 @@ impl PoseModel {
         device: &Device,
     ) -> Result<Option<Refinement>> {
         let dir = Self::refined_dir(model_dir, target.name());
-        let weights = dir.join(WEIGHTS_FILE);
+        let weights = dir.join(REFINEMENT_FILE);
         if !weights.is_file() {
             return Ok(None);
         }

@@ -10,13 +10,13 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::{
-    FitOptions, FrozenNets, LossTerms, RefineError, RefineLoss, RefineTarget, Refinement, Result,
+    FitOptions, FrozenNets, LossTerms, REFINEMENT_FILE, RefineError, RefineLoss, RefineTarget,
+    Refinement, Result,
 };
 
 /// Format tag of a fit checkpoint's state file.
 pub const FIT_STATE_FORMAT: &str = "npr-refine-fit/1";
 
-const WEIGHTS_FILE: &str = "refiner.safetensors";
 const ADAM_FILE: &str = "adam.safetensors";
 const STATE_FILE: &str = "state.json";
 
@@ -172,7 +172,7 @@ impl Fitter {
                     target.fingerprint(),
                     &latents_fingerprint,
                 )?;
-                refinement = Refinement::load(&c.dir.join(WEIGHTS_FILE), &device)?;
+                refinement = Refinement::load(&c.dir.join(REFINEMENT_FILE), &device)?;
                 adam = Adam::new(refinement.varmap(), options.adam)?;
                 adam.load(&c.dir.join(ADAM_FILE), state.step)?;
                 fitter_state = Some(state);
@@ -323,7 +323,7 @@ impl Fitter {
             return Ok(());
         };
         write_dir_atomically(&c.dir, |tmp| -> Result<()> {
-            self.refinement.save(&tmp.join(WEIGHTS_FILE))?;
+            self.refinement.save(&tmp.join(REFINEMENT_FILE))?;
             self.adam.save(&tmp.join(ADAM_FILE))?;
             let state = State {
                 format: FIT_STATE_FORMAT.into(),

@@ -40,5 +40,5 @@ pub use error::{RefineError, Result};
 pub use fit::{Checkpoints, FIT_STATE_FORMAT, FitLogLine, FitProgress, Fitted, Fitter, fit};
 pub use laplacian::LaplacianOp;
 pub use loss::{LossTerms, RefineLoss};
-pub use refiner::{FittedOn, REFINEMENT_FORMAT, Refinement, Refiner};
+pub use refiner::{FittedOn, REFINEMENT_FILE, REFINEMENT_FORMAT, Refinement, Refiner};
 pub use target::{FrozenNets, RefineTarget, fingerprint};

@@ -11,6 +11,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::{RefineError, RefineTarget, RefinerConfig, Result};
 
+/// The file name α's weights are stored under, in a checkpoint and in a model folder's
+/// `refined/<target>/` (its configuration beside it, [`Refinement::config_path`]).
+pub const REFINEMENT_FILE: &str = "refiner.safetensors";
+
 /// The format tag of a stored refinement's JSON file.
 pub const REFINEMENT_FORMAT: &str = "npr-refinement/1";
 
