@@ -21,7 +21,7 @@ pub struct RenderArgs {
     #[arg(required = true)]
     meshes: Vec<PathBuf>,
     /// Output PNG. With several meshes and no --grid, one file per mesh, named
-    /// <OUT stem>-<mesh stem>.png next to OUT.
+    /// `<OUT stem>-<mesh stem>.png` next to OUT.
     #[arg(long, short)]
     out: PathBuf,
     /// Views, comma-separated, each a column (with --clip, each a row): front, back, left,

@@ -69,7 +69,7 @@ pub struct TrainArgs {
     /// Seed of the initialization and the pose order (same seed, same model).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder (default <train folder>/<set>-<variant>: `npr-train/` under the current
+    /// Output folder (default `<train folder>/<set>-<variant>`: `npr-train/` under the current
     /// folder for `npr train`, the workspace's `target/train/` for `cargo xtask
     /// train-identity`).
     #[arg(long)]

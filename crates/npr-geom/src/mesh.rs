@@ -55,7 +55,7 @@ impl Aabb {
 ///
 /// The constructors guarantee that every face index is in range and every coordinate is finite;
 /// topological and geometric defects (zero-area faces, non-manifold edges, …) are reported by
-/// [`crate::validate`] and repaired by [`crate::clean`].
+/// [`crate::validate()`] and repaired by [`crate::clean()`].
 #[derive(Clone, Debug)]
 pub struct TriMesh {
     name: Arc<str>,
