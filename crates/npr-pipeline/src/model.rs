@@ -247,7 +247,7 @@ impl PoseModel {
                 path: dir.to_path_buf(),
                 message: format!(
                     "not a model folder (no {INFO_FILE}); pass the `model` folder written by \
-                     `cargo xtask train-identity`"
+                     `npr train`"
                 ),
             });
         }
