@@ -101,6 +101,47 @@ fn write_in_progress(out: &Path) -> bool {
     })
 }
 
+/// Kills `child` at a moment drawn from `rng`: in a third of the lives at 50–400 ms (mostly in
+/// start-up); otherwise once 1–3 checkpoint writes have begun (`writing` polled every 200 µs),
+/// either inside that write (0–0.5 ms in) or 5–60 ms after it began. Counting writes instead of
+/// milliseconds bounds what a life gets done whatever the machine's speed, so the runs do not
+/// finish before the last kill. `false` when the child had already ended.
+fn kill_at_a_seeded_moment(
+    child: &mut Child,
+    rng: &mut ChaCha8Rng,
+    life: usize,
+    writing: &dyn Fn() -> bool,
+) -> bool {
+    let sleep = std::thread::sleep;
+    match life % 3 {
+        0 => sleep(Duration::from_millis(rng.random_range(50..400))),
+        kind => {
+            let writes = rng.random_range(1..=3);
+            let (mut seen, mut was) = (0, false);
+            let start = Instant::now();
+            while seen < writes && start.elapsed() < Duration::from_secs(60) {
+                let now = writing();
+                seen += usize::from(now && !was);
+                was = now;
+                if child.try_wait().unwrap().is_some() {
+                    return false;
+                }
+                sleep(Duration::from_micros(200));
+            }
+            sleep(if kind == 1 {
+                Duration::from_micros(rng.random_range(0..500))
+            } else {
+                Duration::from_millis(rng.random_range(5..60))
+            });
+        }
+    }
+    if child.try_wait().unwrap().is_some() {
+        return false;
+    }
+    kill(child);
+    true
+}
+
 fn kill(child: &mut Child) {
     child.kill().unwrap();
     child.wait().unwrap();
@@ -117,8 +158,7 @@ fn wait_for(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
 
 #[test]
 fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
-    // A life makes a few steps on an idle machine: enough steps that 20 lives do not finish.
-    const STEPS: u64 = 160;
+    const STEPS: u64 = 40;
     const KILLS: usize = 20;
     let root = tempfile::tempdir().unwrap();
     let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
@@ -132,20 +172,9 @@ fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(rng.random_range(150..1500)));
-        if life % 2 == 1 {
-            // Every other life dies inside a checkpoint write: as soon as a temporary sibling
-            // appears, plus up to 2 ms into the write.
-            let start = Instant::now();
-            while !write_in_progress(&killed) && start.elapsed() < Duration::from_secs(30) {
-                std::thread::sleep(Duration::from_micros(200));
-            }
-            std::thread::sleep(Duration::from_micros(rng.random_range(0..2000)));
-        }
-        if child.try_wait().unwrap().is_some() {
+        if !kill_at_a_seeded_moment(&mut child, &mut rng, life, &|| write_in_progress(&killed)) {
             break;
         }
-        kill(&mut child);
         mid_write += usize::from(write_in_progress(&killed));
         steps_seen.push(latest_checkpoint(&killed).map_or(0, |(_, step)| step));
     }
@@ -159,7 +188,7 @@ fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
          {steps_seen:?}"
     );
     assert!(
-        mid_write >= KILLS / 4,
+        mid_write >= 4,
         "only {mid_write} kills fell inside a checkpoint write"
     );
     assert!(
@@ -323,8 +352,8 @@ fn trained_model(root: &Path, copies: &[&Path]) {
     }
 }
 
-/// Kills `command(dir)` `KILLS` times at seeded moments in `window` (every other life inside a
-/// write of `checkpoint_parent`'s checkpoint), resumes it to the end, and checks that `result`
+/// Kills `command(dir)` `KILLS` times at seeded moments ([`kill_at_a_seeded_moment`], a third
+/// of them inside a checkpoint write in `result(dir)`), resumes it to the end, and checks that `result`
 /// then holds what an uninterrupted run wrote there, byte for byte. Returns the kills that fell
 /// inside a checkpoint write.
 fn killed_fit_equals_straight(
@@ -332,7 +361,6 @@ fn killed_fit_equals_straight(
     killed: &Path,
     command: impl Fn(&Path) -> Command,
     result: impl Fn(&Path) -> PathBuf,
-    window: std::ops::Range<u64>,
 ) -> usize {
     const KILLS: usize = 20;
     run_to_end(command(straight));
@@ -352,19 +380,10 @@ fn killed_fit_equals_straight(
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(rng.random_range(window.clone())));
-        if life % 2 == 1 {
-            let start = Instant::now();
-            while !writing() && start.elapsed() < Duration::from_secs(30) {
-                std::thread::sleep(Duration::from_micros(200));
-            }
-            std::thread::sleep(Duration::from_micros(rng.random_range(0..2000)));
-        }
         assert!(
-            child.try_wait().unwrap().is_none(),
+            kill_at_a_seeded_moment(&mut child, &mut rng, life, &writing),
             "the fit ended before {KILLS} kills (life {life})"
         );
-        kill(&mut child);
         mid_write += usize::from(writing());
     }
     run_to_end(command(killed));
@@ -388,7 +407,7 @@ fn a_refinement_fit_killed_at_random_moments_resumes_to_the_uninterrupted_result
         &killed,
         |dir| {
             npr(
-                &["refine", "--steps", "60", "--checkpoint-every", "1"],
+                &["refine", "--steps", "40", "--checkpoint-every", "1"],
                 &[
                     ("--model", &dir.join("model")),
                     ("--target", &target),
@@ -397,11 +416,10 @@ fn a_refinement_fit_killed_at_random_moments_resumes_to_the_uninterrupted_result
             )
         },
         |dir| dir.join("model/refined/test-10"),
-        300..2500,
     );
     eprintln!("refinement: 20 kills, {mid_write} inside a checkpoint write");
     assert!(
-        mid_write >= 5,
+        mid_write >= 4,
         "only {mid_write} kills inside a checkpoint write"
     );
 }
@@ -419,7 +437,7 @@ fn a_diffusion_training_killed_at_random_moments_resumes_to_the_uninterrupted_re
                 &[
                     "train-diffusion",
                     "--steps",
-                    "400",
+                    "100",
                     "--batch",
                     "4",
                     "--checkpoint-every",
@@ -429,11 +447,10 @@ fn a_diffusion_training_killed_at_random_moments_resumes_to_the_uninterrupted_re
             )
         },
         |dir| dir.join("model/diffusion"),
-        300..2500,
     );
     eprintln!("diffusion: 20 kills, {mid_write} inside a checkpoint write");
     assert!(
-        mid_write >= 5,
+        mid_write >= 4,
         "only {mid_write} kills inside a checkpoint write"
     );
 }
