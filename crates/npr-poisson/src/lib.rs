@@ -15,6 +15,33 @@
 //! Jacobians follow npr-geom's layout ([`npr_geom::ops::Jacobian`]): row-major, `J[f][r][c] =
 //! ∂x_r/∂c`, so the Jacobians of a pose taken with the template's gradients solve back to the pose.
 //!
+//! ## Example
+//!
+//! A pose's own Jacobians, taken with the template's gradients, solve back to the pose (up to
+//! the translation the solve removes):
+//!
+//! ```
+//! use npr_geom::ops::{FaceGradients, FaceJacobians};
+//! use npr_geom::{DVec3, primitives::torus};
+//! use npr_poisson::{NullSpace, PoissonSolver};
+//!
+//! let rest = torus(24, 12, 1.0, 0.3, 0.1, 7)?;
+//! // A shear: z moves with x.
+//! let sheared = rest.positions().iter().map(|p| DVec3::new(p.x, p.y, p.z + 0.3 * p.x));
+//! let pose = rest.with_positions("sheared", sheared.collect())?;
+//!
+//! let jacobians = FaceJacobians::of_pose(&FaceGradients::new(&rest)?, &pose)?;
+//! let solver = PoissonSolver::new(&rest, NullSpace::PinVertexZero)?;
+//! let solved = &solver.solve(&[jacobians])?[0];
+//!
+//! let centre = |v: &[DVec3]| v.iter().copied().sum::<DVec3>() / v.len() as f64;
+//! let (a, b) = (centre(solved), centre(pose.positions()));
+//! for (s, p) in solved.iter().zip(pose.positions()) {
+//!     assert!(((*s - a) - (*p - b)).length() < 1e-9);
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! ## Design
 //!
 //! - Null space: [`NullSpace::PinVertexZero`] (default) removes vertex 0 and re-centres on the
