@@ -18,6 +18,25 @@
 //!
 //! Shared data is read from [`DataPaths`] and never copied into the repository; archives are
 //! unpacked by [`archive`] into a git-ignored cache.
+//!
+//! ```
+//! use npr_data::PoseSet;
+//! use npr_geom::{DVec3, primitives::torus};
+//!
+//! let template = torus(16, 8, 1.0, 0.3, 0.0, 0)?;
+//! let lifted: Vec<DVec3> = template.positions().iter().map(|p| *p + DVec3::Z * p.x).collect();
+//! let pose = template.with_positions("lifted", lifted)?;
+//! let set = PoseSet::new("torus", template, vec![pose])?;
+//!
+//! // The cache round trip is exact: positions are stored as f64 bit patterns.
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("torus.poseset.gz");
+//! set.write_cache_gz(&path)?;
+//! let back = PoseSet::read_cache_gz(&path)?;
+//! assert_eq!(back.len(), 1);
+//! assert_eq!(back.poses()[0].positions(), set.poses()[0].positions());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod cache_gz;
 mod error;
