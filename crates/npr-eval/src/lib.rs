@@ -20,6 +20,22 @@
 //!
 //! Depends on npr-geom and its vector types (glam), and on faer for FID's matrix square root and
 //! KID's kernel matrices; the image networks that make the features live in npr-vision.
+//!
+//! ```
+//! use npr_eval::pmd;
+//! use npr_geom::{DVec3, primitives::torus};
+//!
+//! let reference = torus(16, 8, 1.0, 0.3, 0.0, 0)?;
+//! // PMD compares bounding-box-centred vertices: a translation costs nothing, a 1 %
+//! // stretch along x does.
+//! let moved: Vec<DVec3> = reference.positions().iter().map(|p| *p + DVec3::splat(5.0)).collect();
+//! assert!(pmd(&reference.with_positions("moved", moved)?, &reference)? < 1e-20);
+//! let stretched: Vec<DVec3> =
+//!     reference.positions().iter().map(|p| DVec3::new(1.01 * p.x, p.y, p.z)).collect();
+//! let e = pmd(&reference.with_positions("stretched", stretched)?, &reference)?;
+//! assert!(e > 0.0 && e < 1e-4);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod align;
 mod error;
