@@ -92,9 +92,10 @@ fn latest_checkpoint(out: &Path) -> Option<(PathBuf, u64)> {
     Some((dir, state["step"].as_u64().unwrap()))
 }
 
-/// Whether a write was under way when the run died: a temporary sibling left in `checkpoints/`.
-fn write_in_progress(out: &Path) -> bool {
-    std::fs::read_dir(out.join("checkpoints")).is_ok_and(|entries| {
+/// Whether a checkpoint write is under way (or was, when the run died): a temporary sibling of
+/// `write_dir_atomically` in `parent`, the folder that holds the checkpoint.
+fn write_in_progress(parent: &Path) -> bool {
+    std::fs::read_dir(parent).is_ok_and(|entries| {
         entries
             .filter_map(|e| e.ok()?.file_name().into_string().ok())
             .any(|n| n.ends_with(".tmp") || n.ends_with(".old"))
@@ -164,6 +165,7 @@ fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
     let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
     run_to_end(train(&straight, STEPS));
 
+    let checkpoints = killed.join("checkpoints");
     let mut rng = ChaCha8Rng::seed_from_u64(20261217);
     let (mut mid_write, mut steps_seen) = (0, Vec::new());
     for life in 0..KILLS {
@@ -172,10 +174,12 @@ fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        if !kill_at_a_seeded_moment(&mut child, &mut rng, life, &|| write_in_progress(&killed)) {
+        if !kill_at_a_seeded_moment(&mut child, &mut rng, life, &|| {
+            write_in_progress(&checkpoints)
+        }) {
             break;
         }
-        mid_write += usize::from(write_in_progress(&killed));
+        mid_write += usize::from(write_in_progress(&checkpoints));
         steps_seen.push(latest_checkpoint(&killed).map_or(0, |(_, step)| step));
     }
     assert_eq!(
@@ -244,6 +248,22 @@ fn a_second_run_on_a_busy_folder_is_refused_and_a_killed_runs_lock_is_taken_over
     assert!(resumed.is_some(), "the third run did not resume");
 }
 
+/// Starts a `steps`-step `npr train` into `out`, kills it once two checkpoints exist and returns
+/// the latest one (checked whole) with its step.
+fn killed_after_two_checkpoints(out: &Path, steps: u64) -> (PathBuf, u64) {
+    let mut child = train(out, steps)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(Duration::from_secs(120), "two checkpoints", || {
+        std::fs::read_to_string(out.join("checkpoints/latest"))
+            .is_ok_and(|n| n.trim() >= "step-00000002")
+    });
+    kill(&mut child);
+    latest_checkpoint(out).unwrap()
+}
+
 /// A file-size limit stands in for a full disk (`ulimit -f`, with SIGXFSZ ignored so the
 /// write fails with EFBIG instead of killing the process): the checkpoint write fails with an
 /// error naming the file, the previous checkpoint stays as it was and loads, and once space is
@@ -255,17 +275,7 @@ fn a_checkpoint_write_on_a_full_disk_fails_clearly_and_keeps_the_previous_checkp
     let (straight, limited) = (root.path().join("straight"), root.path().join("limited"));
     run_to_end(train(&straight, STEPS));
 
-    let mut child = train(&limited, STEPS)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for(Duration::from_secs(120), "two checkpoints", || {
-        std::fs::read_to_string(limited.join("checkpoints/latest"))
-            .is_ok_and(|n| n.trim() >= "step-00000002")
-    });
-    kill(&mut child);
-    let (dir, step) = latest_checkpoint(&limited).unwrap();
+    let (dir, step) = killed_after_two_checkpoints(&limited, STEPS);
     let before: Vec<Vec<u8>> = ["state.json", "nets.safetensors", "adam.safetensors"]
         .iter()
         .map(|f| std::fs::read(dir.join(f)).unwrap())
@@ -365,13 +375,7 @@ fn killed_fit_equals_straight(
     const KILLS: usize = 20;
     run_to_end(command(straight));
     let checkpoint_parent = result(killed);
-    let writing = || {
-        std::fs::read_dir(&checkpoint_parent).is_ok_and(|entries| {
-            entries
-                .filter_map(|e| e.ok()?.file_name().into_string().ok())
-                .any(|n| n.ends_with(".tmp") || n.ends_with(".old"))
-        })
-    };
+    let writing = || write_in_progress(&checkpoint_parent);
     let mut rng = ChaCha8Rng::seed_from_u64(20261218);
     let mut mid_write = 0;
     for life in 0..KILLS {
@@ -485,17 +489,7 @@ fn a_read_only_checkpoint_folder_fails_clearly_and_keeps_the_previous_checkpoint
     let root = tempfile::tempdir().unwrap();
     let (straight, limited) = (root.path().join("straight"), root.path().join("read-only"));
     run_to_end(train(&straight, STEPS));
-    let mut child = train(&limited, STEPS)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for(Duration::from_secs(120), "two checkpoints", || {
-        std::fs::read_to_string(limited.join("checkpoints/latest"))
-            .is_ok_and(|n| n.trim() >= "step-00000002")
-    });
-    kill(&mut child);
-    let (dir, step) = latest_checkpoint(&limited).unwrap();
+    let (dir, step) = killed_after_two_checkpoints(&limited, STEPS);
     let before = std::fs::read(dir.join("nets.safetensors")).unwrap();
     let checkpoints = limited.join("checkpoints");
     if !set_read_only(&checkpoints, true) {
