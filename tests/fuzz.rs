@@ -127,22 +127,22 @@ struct Target {
 }
 
 fn run_obj(path: &Path) -> Result<(), String> {
-    let mesh = npr_pipeline::open_template(path).map_err(err)?;
+    let mesh = npr_data::open_template(path).map_err(err)?;
     npr_pipeline::PreparedMesh::new(&mesh).map_err(err)?;
     Ok(())
 }
 
 fn run_pose_set(path: &Path) -> Result<(), String> {
-    let source = npr_pipeline::PoseSetSource {
+    let options = npr_data::PoseFileOptions {
         frames_per_clip: 3,
         ..Default::default()
     };
-    source.open(path).map_err(err)?;
+    npr_data::open_poses(path, &options).map_err(err)?;
     Ok(())
 }
 
 fn run_glb(path: &Path) -> Result<(), String> {
-    npr_pipeline::open_template(path).map_err(err)?;
+    npr_data::open_template(path).map_err(err)?;
     run_pose_set(path)
 }
 

@@ -39,7 +39,7 @@ fn cases() -> &'static [Case] {
             .map(|(name, path)| {
                 let golden = Golden::load(&path).unwrap_or_else(|e| panic!("{e}"));
                 let obj: PathBuf = dir.join(format!("{name}.obj"));
-                let mesh = npr_geom::io::obj::read_obj(&obj)
+                let mesh = npr_io::obj::read_obj(&obj)
                     .unwrap_or_else(|e| panic!("{}: {e}", obj.display()));
                 Case { name, mesh, golden }
             })

@@ -11,7 +11,7 @@ use candle_core::Device;
 use clap::Args;
 use npr_data::{DataPaths, PoseSet, sumner};
 use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
-use npr_geom::io::gltf::{MorphExportOptions, write_morph_animation};
+use npr_io::gltf::{MorphExportOptions, write_morph_animation};
 use npr_pipeline::{EvalSet, PoseModel, RunOptions, TrainData, Trainer, Variant};
 use npr_refine::Refinement;
 use npr_render::View;

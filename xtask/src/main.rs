@@ -4,9 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use npr_geom::io::gltf::GltfAsset;
-use npr_geom::io::obj::write_obj;
 use npr_geom::{CleanOptions, clean};
+use npr_io::gltf::GltfAsset;
+use npr_io::obj::write_obj;
 
 mod eval_animals;
 mod eval_body;

@@ -7,11 +7,12 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use npr_data::{input_stem, open_template};
 use npr_diffusion::{SampleOptions, Sampler, Stage};
 use npr_geom::TriMesh;
-use npr_geom::io::gltf::{MorphExportOptions, write_morph_animation};
-use npr_geom::io::obj::write_obj;
-use npr_pipeline::{PoseModel, TargetTemplate, input_stem, open_template, safe_file_name};
+use npr_io::gltf::{MorphExportOptions, write_morph_animation};
+use npr_io::obj::write_obj;
+use npr_pipeline::{PoseModel, TargetTemplate, safe_file_name};
 use npr_render::{Framing, GridOptions, Orientation, render_grid, write_png};
 
 use crate::ensure_dir;

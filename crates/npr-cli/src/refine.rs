@@ -7,7 +7,8 @@ use anyhow::{Context, Result};
 use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use npr_pipeline::{PoseModel, PoseSetSource, Resume, TargetTemplate, open_template};
+use npr_data::{PoseFileOptions, open_poses, open_template};
+use npr_pipeline::{PoseModel, Resume, TargetTemplate};
 use npr_refine::FitOptions;
 
 use crate::transfer::model_folder;
@@ -55,8 +56,7 @@ pub fn run(args: &RefineArgs) -> Result<()> {
     let model_dir = model_folder(&args.model)?;
     let model = PoseModel::load(&model_dir, &Device::Cpu)
         .with_context(|| format!("loading the model in {}", model_dir.display()))?;
-    let poses = PoseSetSource::default()
-        .open(&args.poses)
+    let poses = open_poses(&args.poses, &PoseFileOptions::default())
         .with_context(|| format!("reading the training poses {}", args.poses.display()))?;
     let defaults = FitOptions::for_nets(model.nets().config());
     let mut options = FitOptions {

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use npr_geom::io::gltf::GltfAsset;
-use npr_geom::io::obj::read_obj;
 use npr_geom::{DVec3, TriMesh};
+use npr_io::gltf::GltfAsset;
+use npr_io::{MeshFile, open_mesh_file};
 use npr_render::{
     Framing, GridOptions, Lens, Orientation, Panel, RenderOptions, Shading, View, Wireframe,
     render_grid, write_png,
@@ -141,28 +141,14 @@ fn load(path: &Path, args: &RenderArgs) -> Result<Loaded> {
         || path.display().to_string(),
         |s| s.to_string_lossy().into_owned(),
     );
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let poses = match (ext.as_str(), &args.clip) {
-        ("obj", None) => vec![(read_obj(path)?, stem)],
-        ("obj", Some(_)) => bail!(
+    let poses = match (open_mesh_file(path)?, &args.clip) {
+        (MeshFile::Obj(mesh), None) => vec![(mesh, stem)],
+        (MeshFile::Obj(_), Some(_)) => bail!(
             "{}: an OBJ file has no animation; --clip needs a .glb or .gltf file",
             path.display()
         ),
-        ("glb" | "gltf", clip) => {
-            let asset = GltfAsset::open(path)?;
-            match clip {
-                None => vec![(asset.rest_mesh()?, stem)],
-                Some(name) => clip_poses(&asset, name, &stem, args)?,
-            }
-        }
-        _ => bail!(
-            "{}: unknown mesh format `.{ext}`; use .obj, .glb or .gltf",
-            path.display()
-        ),
+        (MeshFile::Gltf(asset), None) => vec![(asset.rest_mesh()?, stem)],
+        (MeshFile::Gltf(asset), Some(name)) => clip_poses(&asset, name, &stem, args)?,
     };
     Ok(Loaded {
         path: path.to_path_buf(),

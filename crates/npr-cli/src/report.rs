@@ -4,8 +4,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use npr_geom::io::gltf::GltfAsset;
-use npr_geom::io::obj::{read_obj, write_obj};
 use npr_geom::normalize::normalize_unit_cube;
 use npr_geom::ops::{
     FaceGradients, FaceJacobians, GradLayout, MassKind, cotmatrix, double_area, face_centroids,
@@ -13,6 +11,9 @@ use npr_geom::ops::{
 };
 use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
 use npr_geom::{CleanOptions, DVec3, TriMesh, ValidationOptions, clean, validate};
+use npr_io::gltf::GltfAsset;
+use npr_io::obj::write_obj;
+use npr_io::{MeshFile, open_mesh_file};
 
 use crate::{assets_dir, ensure_dir, timed};
 
@@ -71,22 +72,10 @@ pub fn run(args: &ReportArgs) -> Result<()> {
 }
 
 fn report_one(path: &Path, args: &ReportArgs) -> Result<()> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
     let (loaded, ms) = timed(|| -> Result<(TriMesh, Option<GltfAsset>)> {
-        Ok(match ext.as_str() {
-            "obj" => (read_obj(path)?, None),
-            "glb" | "gltf" => {
-                let asset = GltfAsset::open(path)?;
-                (asset.rest_mesh()?, Some(asset))
-            }
-            _ => bail!(
-                "{}: unknown mesh format `.{ext}`; use .obj, .glb or .gltf",
-                path.display()
-            ),
+        Ok(match open_mesh_file(path)? {
+            MeshFile::Obj(mesh) => (mesh, None),
+            MeshFile::Gltf(asset) => (asset.rest_mesh()?, Some(*asset)),
         })
     });
     let (mesh, asset) = loaded?;

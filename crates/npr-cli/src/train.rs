@@ -8,10 +8,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
+use npr_data::{PoseFileOptions, open_poses};
 use npr_nets::{NetsConfig, SamplingFrame};
-use npr_pipeline::{
-    EvalPoses, PoseSetSource, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe,
-};
+use npr_pipeline::{EvalPoses, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe};
 
 /// Options of `npr train` and `cargo xtask train-identity`.
 #[derive(Args, Debug, Clone)]
@@ -124,8 +123,8 @@ pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
 }
 
 /// How `--poses` and `--train-poses` are read (OBJ template name, glTF frames per clip).
-fn pose_source(args: &TrainArgs) -> PoseSetSource {
-    PoseSetSource {
+fn pose_options(args: &TrainArgs) -> PoseFileOptions {
+    PoseFileOptions {
         obj_template: args.template.clone(),
         frames_per_clip: args.frames_per_clip,
     }
@@ -137,7 +136,7 @@ pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
         let body = npr_data::embedded::default_body()?;
         let train = match &args.train_poses {
             Some(path) => {
-                let set = pose_source(args).open(path)?;
+                let set = open_poses(path, &pose_options(args))?;
                 body.train
                     .template()
                     .check_same_connectivity(set.template())
@@ -162,7 +161,7 @@ pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
             }),
         });
     };
-    let set = pose_source(args).open(path)?;
+    let set = open_poses(path, &pose_options(args))?;
     if args.held_out >= set.len() {
         bail!(
             "--held-out {} leaves no training pose: {} has {} poses",

@@ -8,8 +8,9 @@ use anyhow::{Context, Result};
 use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use npr_data::{PoseFileOptions, open_poses};
 use npr_diffusion::{DiffusionConfig, TrainOptions};
-use npr_pipeline::{PoseModel, PoseSetSource, Resume};
+use npr_pipeline::{PoseModel, Resume};
 
 use crate::transfer::model_folder;
 
@@ -59,8 +60,7 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         .poses
         .clone()
         .unwrap_or_else(|| crate::assets_dir().join("body/train.poseset.gz"));
-    let poses = PoseSetSource::default()
-        .open(&poses_path)
+    let poses = open_poses(&poses_path, &PoseFileOptions::default())
         .with_context(|| format!("reading the training poses {}", poses_path.display()))?;
     let config = match args.config.as_str() {
         "small" => DiffusionConfig::small(),

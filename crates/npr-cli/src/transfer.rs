@@ -6,10 +6,12 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
+use npr_data::{InputKind, PoseFileOptions, input_stem, list_obj_files, open_poses, open_template};
 use npr_geom::TriMesh;
-use npr_geom::io::gltf::{GltfAsset, MorphExportOptions, write_morph_animation};
-use npr_geom::io::obj::{read_obj, write_obj};
-use npr_pipeline::{PoseModel, PoseSetSource, TargetTemplate, input_stem, open_template};
+use npr_io::gltf::{MorphExportOptions, write_morph_animation};
+use npr_io::obj::{read_obj, write_obj};
+use npr_io::{MeshFile, open_mesh_file};
+use npr_pipeline::{PoseModel, TargetTemplate};
 use npr_refine::Refinement;
 use npr_render::{Framing, GridOptions, Orientation, Panel, View, render_grid, write_png};
 
@@ -261,65 +263,52 @@ pub(crate) fn model_folder(dir: &Path) -> Result<PathBuf> {
 }
 
 fn load_sources(path: &Path, args: &TransferArgs) -> Result<Vec<Sequence>> {
-    let lower = path.to_string_lossy().to_ascii_lowercase();
     let stem = file_stem(path);
-    if lower.ends_with(".gltf") || lower.ends_with(".glb") {
-        let asset = GltfAsset::open(path)?;
-        let clips = asset.clips();
-        if clips.is_empty() {
-            return Ok(vec![Sequence {
-                name: stem,
-                frames: vec![asset.rest_mesh()?],
-                frame_rate: args.fps,
-            }]);
-        }
-        return clips
-            .iter()
-            .map(|clip| {
-                let frames = asset.sample_clip(clip.index, args.frames_per_clip)?;
-                let frame_rate = if clip.duration > 0.0 && frames.len() > 1 {
-                    (frames.len() - 1) as f64 / clip.duration
-                } else {
-                    args.fps
-                };
-                Ok(Sequence {
-                    name: format!("{stem}-{}", sanitize(&clip.name)),
-                    frames,
-                    frame_rate,
-                })
-            })
-            .collect();
-    }
-    let frames = if path.is_dir() {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-            .with_context(|| format!("listing {}", path.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj")))
-            .collect();
-        if files.is_empty() {
-            bail!("{}: no .obj files to transfer", path.display());
-        }
-        files.sort_by(|a, b| npr_data::natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
-        files
-            .iter()
-            .map(|f| read_obj(f).map_err(anyhow::Error::from))
-            .collect::<Result<Vec<_>>>()?
-    } else if lower.ends_with(".poseset.gz") || lower.ends_with(".poseset") {
-        PoseSetSource::default().open(path)?.into_parts().1
-    } else if lower.ends_with(".obj") {
-        vec![read_obj(path)?]
-    } else {
-        bail!(
-            "{}: expected an .obj pose, a folder of .obj poses, a .gltf/.glb animation or a \
-             .poseset(.gz) file",
-            path.display()
-        );
+    let one_sequence = |frames| {
+        Ok(vec![Sequence {
+            name: stem.clone(),
+            frames,
+            frame_rate: args.fps,
+        }])
     };
-    Ok(vec![Sequence {
-        name: stem,
-        frames,
-        frame_rate: args.fps,
-    }])
+    match InputKind::of(path)? {
+        InputKind::ObjFolder => {
+            let files = list_obj_files(path, |_| true)?;
+            if files.is_empty() {
+                bail!("{}: no .obj files to transfer", path.display());
+            }
+            let frames = files.iter().map(read_obj).collect::<Result<Vec<_>, _>>()?;
+            one_sequence(frames)
+        }
+        InputKind::PoseCache { .. } => one_sequence(
+            open_poses(path, &PoseFileOptions::default())?
+                .into_parts()
+                .1,
+        ),
+        InputKind::Mesh(_) => match open_mesh_file(path)? {
+            MeshFile::Obj(mesh) => one_sequence(vec![mesh]),
+            MeshFile::Gltf(asset) if asset.clips().is_empty() => {
+                one_sequence(vec![asset.rest_mesh()?])
+            }
+            MeshFile::Gltf(asset) => asset
+                .clips()
+                .iter()
+                .map(|clip| {
+                    let frames = asset.sample_clip(clip.index, args.frames_per_clip)?;
+                    let frame_rate = if clip.duration > 0.0 && frames.len() > 1 {
+                        (frames.len() - 1) as f64 / clip.duration
+                    } else {
+                        args.fps
+                    };
+                    Ok(Sequence {
+                        name: format!("{stem}-{}", sanitize(&clip.name)),
+                        frames,
+                        frame_rate,
+                    })
+                })
+                .collect(),
+        },
+    }
 }
 
 /// The target's file stem, prefixed with its folder's name (then numbered) when another target

@@ -60,8 +60,8 @@ fn transfers_a_pose_cache_to_a_target_with_obj_glb_and_png() {
     assert!(out.join("test-10/test-source.glb").is_file());
     assert!(out.join("test-10/test-source.png").is_file());
     // The outputs are in the target's frame: same bounding-box scale as its template.
-    let first = npr_geom::io::obj::read_obj(seq.join("test-source_pose_0.obj")).unwrap();
-    let template = npr_pipeline::open_template(&target).unwrap();
+    let first = npr_io::obj::read_obj(seq.join("test-source_pose_0.obj")).unwrap();
+    let template = npr_data::open_template(&target).unwrap();
     let (a, b) = (
         first.bounding_box().diagonal(),
         template.bounding_box().diagonal(),

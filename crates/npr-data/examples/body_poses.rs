@@ -12,7 +12,7 @@
 use npr_data::anny::benchmark::{BenchmarkConfig, Resolution};
 use npr_data::anny::pose_stats::{Regions, joint_angle_statistics, pose_statistics};
 use npr_data::anny::{AnnyModel, MAIN_JOINT_LIMITS, MacroParams, PoseSampler, SamplerKind, fetch};
-use npr_geom::io::obj::write_obj;
+use npr_io::obj::write_obj;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use npr_geom::io::gltf::GltfAsset;
+use npr_io::gltf::GltfAsset;
 
 use crate::{DataPaths, PoseSet, Result};
 

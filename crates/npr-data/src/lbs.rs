@@ -13,13 +13,13 @@
 use std::path::{Path, PathBuf};
 
 use glam::{DAffine3, DMat3};
-use npr_geom::io::obj::read_obj;
 use npr_geom::{DVec3, TriMesh};
+use npr_io::obj::read_obj;
 
 use crate::archive::unpack_tar_xz;
 use crate::naming::natural_cmp;
-use crate::skinning::{SkinWeights, linear_blend_skinning};
 use crate::{DataError, DataPaths, PoseSet, Result};
+use npr_io::skinning::{SkinWeights, linear_blend_skinning};
 
 /// The rigged characters of `lbs/`.
 pub const CHARACTERS: [&str; 3] = ["wolf", "cow", "cheburashka"];
@@ -139,11 +139,11 @@ impl RiggedMesh {
 
     /// Posed positions of pose `i` recomputed by skinning the rest mesh.
     pub fn skin(&self, i: usize) -> Result<Vec<DVec3>> {
-        linear_blend_skinning(
+        Ok(linear_blend_skinning(
             self.rest.positions(),
             &self.weights,
             &self.poses[i].transforms,
-        )
+        )?)
     }
 
     /// Largest absolute coordinate difference between the stored posed meshes and the rest mesh

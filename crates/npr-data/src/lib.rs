@@ -4,7 +4,8 @@
 //! and N posed variations in the template's vertex order, sharing its
 //! [`FaceList`](npr_geom::FaceList).
 //!
-//! - [`PoseSet`] constructors: a folder of OBJs, a glTF animation, generated meshes
+//! - [`PoseSet`] constructors: a folder of OBJs, a glTF animation, generated meshes;
+//!   [`open_poses`] and [`open_template`]: the one door for the inputs a user names
 //! - [`cache`]: a checksummed little-endian binary cache, written atomically
 //! - [`sumner`]: the Sumner & Popović deformation-transfer sets with their pose-wise references
 //!   (cat→lion, horse→elephant)
@@ -41,6 +42,7 @@
 mod cache_gz;
 mod error;
 mod naming;
+mod open;
 mod pose_set;
 
 pub mod animals;
@@ -51,10 +53,10 @@ pub mod characters;
 pub mod embedded;
 pub mod lbs;
 pub mod paths;
-pub mod skinning;
 pub mod sumner;
 
 pub use error::{DataError, Result};
 pub use naming::{first_number, natural_cmp};
+pub use open::{InputKind, PoseFileOptions, input_stem, open_poses, open_template};
 pub use paths::DataPaths;
-pub use pose_set::PoseSet;
+pub use pose_set::{PoseSet, list_obj_files};

@@ -9,9 +9,9 @@
 use std::path::{Path, PathBuf};
 
 use npr_geom::clean::CleanSummary;
-use npr_geom::io::gltf::GltfAsset;
-use npr_geom::io::obj::read_obj;
 use npr_geom::{CleanOptions, FaceList, TriMesh, UnitCubeTransform, clean};
+use npr_io::gltf::GltfAsset;
+use npr_io::obj::read_obj;
 
 use crate::naming::natural_cmp;
 use crate::{DataError, Result};
@@ -250,18 +250,16 @@ fn share_faces(template: &TriMesh, pose: TriMesh) -> Result<TriMesh> {
     Ok(template.with_positions(name, pose.into_positions())?)
 }
 
-/// The `*.obj` files of `dir` (case-insensitive extension) whose file name passes `keep`, in
-/// natural name order.
-pub(crate) fn list_obj_files(dir: &Path, keep: impl Fn(&str) -> bool) -> Result<Vec<PathBuf>> {
+/// The `*.obj` files (any case) of `dir` whose file name `keep` accepts, in natural name order
+/// (`2.obj` before `10.obj`).
+pub fn list_obj_files(dir: &Path, keep: impl Fn(&str) -> bool) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(DataError::io(dir))? {
         let path = entry.map_err(DataError::io(dir))?.path();
         let Some(file) = path.file_name().and_then(|f| f.to_str()) else {
             continue;
         };
-        let is_obj = path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+        let is_obj = npr_io::MeshKind::of(&path) == Some(npr_io::MeshKind::Obj);
         if is_obj && path.is_file() && keep(file) {
             files.push(path);
         }

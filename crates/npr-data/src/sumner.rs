@@ -17,7 +17,7 @@
 use std::path::PathBuf;
 
 use npr_geom::TriMesh;
-use npr_geom::io::obj::read_obj;
+use npr_io::obj::read_obj;
 
 use crate::archive::{unpack_tar_xz, unpack_xz};
 use crate::{DataError, DataPaths, PoseSet, Result, first_number};

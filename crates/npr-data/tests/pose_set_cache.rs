@@ -5,9 +5,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use npr_data::{DataError, PoseSet};
-use npr_geom::io::obj::write_obj;
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, GeomError, TriMesh};
+use npr_io::obj::write_obj;
 
 /// A torus template and `n` deterministic non-rigid poses (bit patterns that do not survive
 /// a decimal round trip, so the cache test checks exact f64 storage).

@@ -1,5 +1,5 @@
-//! Hot paths of npr-geom: farthest point sampling, kNN, operator assembly, face Jacobians, and
-//! the morph-target glTF export of a motion sequence.
+//! Hot paths of npr-geom: farthest point sampling, kNN, operator assembly and face Jacobians
+//! (the morph-target glTF export is npr-io's bench).
 //!
 //! The inputs are generated tori (see `npr_geom::primitives::torus`), identical to the OBJ files
 //! `cargo xtask export-bench-meshes` writes for the peer script `scripts/bench/geom_peers.py`, so
@@ -8,7 +8,6 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_geom::io::gltf::{MorphExportOptions, morph_animation_glb};
 use npr_geom::ops::{FaceGradients, FaceJacobians, GradLayout, cotmatrix};
 use npr_geom::primitives::torus;
 use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
@@ -69,35 +68,5 @@ fn assembly(c: &mut Criterion) {
     g.finish();
 }
 
-fn export(c: &mut Criterion) {
-    // 48 frames (two seconds at 24 fps) of a 10k-vertex torus bending about the x axis.
-    let base = mesh(100, 100);
-    let frames: Vec<_> = (0..48)
-        .map(|k| {
-            let angle = 0.02 * k as f64;
-            let positions = base
-                .positions()
-                .iter()
-                .map(|p| {
-                    let (sin, cos) = (angle * p.x).sin_cos();
-                    npr_geom::DVec3::new(p.x, cos * p.y - sin * p.z, sin * p.y + cos * p.z)
-                })
-                .collect();
-            base.with_positions(format!("frame {k}"), positions)
-                .expect("same vertex count")
-        })
-        .collect();
-    let options = MorphExportOptions {
-        frame_rate: 24.0,
-        ..MorphExportOptions::default()
-    };
-    let mut g = c.benchmark_group("export");
-    g.sample_size(20);
-    g.bench_function("glb_48_frames_of_10k", |b| {
-        b.iter(|| morph_animation_glb(black_box(&base), black_box(&frames), &options).unwrap())
-    });
-    g.finish();
-}
-
-criterion_group!(benches, fps, knn, assembly, export);
+criterion_group!(benches, fps, knn, assembly);
 criterion_main!(benches);

@@ -178,6 +178,14 @@ pub enum GeomError {
         /// The operating system's error.
         source: std::io::Error,
     },
+    /// A file name whose kind npr does not read.
+    #[error("{}: unknown file kind; expected {expected}", path.display())]
+    UnknownFormat {
+        /// The file.
+        path: PathBuf,
+        /// What is accepted there, for example `an .obj, .gltf or .glb mesh`.
+        expected: &'static str,
+    },
     /// A malformed OBJ file.
     #[error("{}:{line}: {message}", path.display())]
     Obj {

@@ -2,9 +2,8 @@
 //!
 //! The geometry kernel of npr, in f64: triangle meshes whose poses share one face list,
 //! validation with precise errors, cleaning that returns the vertex map so every pose of a
-//! template is cleaned the same way, OBJ and glTF I/O (with skinned animation evaluation),
-//! unit-cube normalization, libigl-compatible differential operators, farthest point sampling
-//! and k-nearest-neighbour queries.
+//! template is cleaned the same way, unit-cube normalization, libigl-compatible differential
+//! operators, farthest point sampling and k-nearest-neighbour queries. Mesh files are npr-io's.
 //!
 //! Shape contracts follow libigl's notation: `V  #V by 3` vertex positions, `F  #F by 3` faces,
 //! `G  3#F by #V` gradient operator, and so on; each operator documents its layout.
@@ -29,7 +28,6 @@ mod mesh;
 mod topology;
 
 pub mod clean;
-pub mod io;
 pub mod normalize;
 pub mod ops;
 pub mod primitives;

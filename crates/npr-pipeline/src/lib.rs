@@ -23,7 +23,6 @@
 mod error;
 mod eval;
 mod generate;
-mod inputs;
 mod model;
 mod prepared;
 mod refined;
@@ -35,7 +34,6 @@ mod variant;
 pub use error::{PipelineError, Result};
 pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
 pub use generate::DIFFUSION_DIR;
-pub use inputs::{PoseSetSource, input_stem, open_template};
 pub use model::{MODEL_FORMAT, PoseModel, measured_config};
 pub use npr_nets::{Adam, AdamConfig, recover_dir, write_dir_atomically};
 pub use prepared::PreparedMesh;

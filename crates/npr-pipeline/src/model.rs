@@ -3,9 +3,9 @@
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
-use npr_geom::io::obj::{read_obj, write_obj};
 use npr_geom::ops::FaceGradients;
 use npr_geom::{DVec3, TriMesh};
+use npr_io::obj::{read_obj, write_obj};
 use npr_nets::{ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens, write_dir_atomically};
 use serde::{Deserialize, Serialize};
 

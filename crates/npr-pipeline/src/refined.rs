@@ -63,13 +63,13 @@ impl TargetTemplate {
 }
 
 impl PoseModel {
-    /// `model_dir/refined/<stem>` for a target named `name`: the [`crate::input_stem`] of the
+    /// `model_dir/refined/<stem>` for a target named `name`: the [`npr_data::input_stem`] of the
     /// name (a template read from `elephant.obj` is stored under `elephant`), made
     /// [`safe_file_name`].
     pub fn refined_dir(model_dir: &Path, name: &str) -> PathBuf {
         model_dir
             .join(REFINED_DIR)
-            .join(safe_file_name(&crate::input_stem(Path::new(name))))
+            .join(safe_file_name(&npr_data::input_stem(Path::new(name))))
     }
 
     /// Fits α on `target` from the latents of `poses` (the source's training poses, in the

@@ -56,7 +56,7 @@ fn bad_inputs_are_refused_with_names() {
     );
     assert!(err.to_string().contains("vertex variant"), "{err}");
     // A pose of another mesh (the Fox) is not a pose of the source.
-    let fox = npr_geom::io::gltf::GltfAsset::open(
+    let fox = npr_io::gltf::GltfAsset::open(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/gltf/Fox.glb"),
     )
     .unwrap()

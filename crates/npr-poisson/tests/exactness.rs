@@ -62,7 +62,7 @@ fn cesium_man_frames_solve_back_to_1e9() {
     let Some(dir) = common::data_dir("CesiumMan.glb") else {
         return;
     };
-    let asset = npr_geom::io::gltf::GltfAsset::open(dir.join("gltf/CesiumMan.glb")).unwrap();
+    let asset = npr_io::gltf::GltfAsset::open(dir.join("gltf/CesiumMan.glb")).unwrap();
     let rest = asset.rest_mesh().unwrap();
     let cleaned = clean(
         &rest,

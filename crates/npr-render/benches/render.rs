@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_geom::io::gltf::GltfAsset;
+use npr_io::gltf::GltfAsset;
 use npr_render::{GridOptions, SURFACE_COLOR, View, render_views};
 
 fn cesium_man_four_views(c: &mut Criterion) {

@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_geom::io::gltf::GltfAsset;
+use npr_io::gltf::GltfAsset;
 use npr_render::{GridOptions, Image, SURFACE_COLOR, View, render_views, write_png};
 use npr_vision::InceptionV3;
 use npr_vision::inception::weights;

@@ -5,13 +5,13 @@ use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use npr_geom::io::obj::read_obj;
 use npr_geom::{DVec3, TriMesh};
+use npr_io::obj::read_obj;
 
 use super::macros::MacroParams;
 use super::rig::Rig;
-use crate::skinning::SkinWeights;
 use crate::{DataError, Result};
+use npr_io::skinning::SkinWeights;
 
 /// Vertices of the `body` group of hm08 (indices `0..13380`); the rest is helper geometry.
 pub const BODY_VERTICES: usize = 13380;

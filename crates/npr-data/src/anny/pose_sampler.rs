@@ -36,8 +36,8 @@ use super::macros::MacroParams;
 use super::model::{AnnyModel, BODY_VERTICES};
 use super::pose_stats::{BodyPart, Regions, inside_fraction};
 use super::rig::{Joints, Rig};
-use crate::skinning::{SkinWeights, linear_blend_skinning};
 use crate::{DataError, PoseSet, Result};
+use npr_io::skinning::{SkinWeights, linear_blend_skinning};
 
 /// Largest fraction of forearm/hand vertices inside the torso (and, for
 /// [`SamplerKind::Wide`], inside the body but the arms) a plausible pose may have.
@@ -226,7 +226,11 @@ impl Joints {
         weights: &SkinWeights,
         rotations: &[DMat3],
     ) -> Result<Vec<DVec3>> {
-        linear_blend_skinning(rest, weights, &self.transforms(rig, rotations))
+        Ok(linear_blend_skinning(
+            rest,
+            weights,
+            &self.transforms(rig, rotations),
+        )?)
     }
 }
 

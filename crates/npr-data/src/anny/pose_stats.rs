@@ -27,8 +27,8 @@ use npr_geom::{DVec3, TriMesh};
 
 use super::limits::JointLimit;
 use super::rig::Rig;
-use crate::skinning::SkinWeights;
 use crate::{DataError, Result};
+use npr_io::skinning::SkinWeights;
 
 /// Bones whose vertices form the torso.
 pub const TORSO_BONES: [&str; 10] = [

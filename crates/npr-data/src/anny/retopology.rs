@@ -14,13 +14,13 @@
 
 use std::path::Path;
 
-use npr_geom::io::obj::read_obj;
 use npr_geom::sampling::KnnIndex;
 use npr_geom::{DVec3, TriMesh};
+use npr_io::obj::read_obj;
 
 use super::model::AnnyModel;
-use crate::skinning::SkinWeights;
 use crate::{DataError, Result};
+use npr_io::skinning::SkinWeights;
 
 /// Scale from topology-file coordinates to base-mesh coordinates.
 pub const TOPOLOGY_SCALE: f64 = 10.0;

@@ -9,8 +9,8 @@ use npr_geom::DVec3;
 use serde::Deserialize;
 
 use super::model::AnnyModel;
-use crate::skinning::SkinWeights;
 use crate::{DataError, Result};
+use npr_io::skinning::SkinWeights;
 
 /// Where a bone head sits, as `rig.default.json` places it from the (shaped) mesh.
 #[derive(Clone, Debug, PartialEq)]
@@ -147,7 +147,7 @@ impl Rig {
         for row in &mut rows {
             row.sort_by_key(|&(b, _)| b);
         }
-        SkinWeights::from_rows(self.bones.len(), rows)
+        Ok(SkinWeights::from_rows(self.bones.len(), rows)?)
     }
 
     /// Head position of every bone for the full base-mesh positions `all` (`19158 by 3`).

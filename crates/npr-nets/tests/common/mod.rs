@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use candle_core::Tensor;
-use npr_geom::io::gltf::GltfAsset;
 use npr_geom::{DVec3, TriMesh, UnitCubeTransform};
+use npr_io::gltf::GltfAsset;
 
 /// The Fox template and one posed frame (Walk clip), both normalized by the template's box.
 pub fn fox_frame() -> (TriMesh, TriMesh) {

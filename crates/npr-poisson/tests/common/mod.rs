@@ -7,8 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
-use npr_geom::io::obj::read_obj;
 use npr_geom::{CleanOptions, DVec3, TriMesh, clean};
+use npr_io::obj::read_obj;
 
 /// `../shared/data` of the workspace, or `None` (with a message saying what is skipped).
 pub fn data_dir(what: &str) -> Option<PathBuf> {

@@ -8,11 +8,11 @@ use base64::Engine as _;
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::{Interpolation, Property};
 use gltf::json::Value;
-use npr_geom::io::gltf::{
-    GltfAsset, MorphExportOptions, morph_animation_glb, morph_animation_gltf, write_morph_animation,
-};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, GeomError, TriMesh};
+use npr_io::gltf::{
+    GltfAsset, MorphExportOptions, morph_animation_glb, morph_animation_gltf, write_morph_animation,
+};
 
 fn temp_path(name: &str) -> PathBuf {
     static COUNTER: AtomicUsize = AtomicUsize::new(0);

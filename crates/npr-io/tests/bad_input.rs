@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use npr_geom::io::obj::{parse_obj, read_obj};
 use npr_geom::{GeomError, TriMesh, ValidationOptions, validate};
+use npr_io::obj::{parse_obj, read_obj};
 use proptest::prelude::*;
 
 /// A fresh folder under the system temp dir for this test binary.
@@ -310,7 +310,7 @@ proptest! {
         bytes.truncate(((cut_frac * n as f64) as usize).min(n));
         let path = scratch(&format!("mutated-{case}.glb"));
         std::fs::write(&path, &bytes).unwrap();
-        if let Ok(asset) = npr_geom::io::gltf::GltfAsset::open(&path) {
+        if let Ok(asset) = npr_io::gltf::GltfAsset::open(&path) {
             let _ = asset.rest_mesh();
             for clip in asset.clips() {
                 let _ = asset.sample_clip(clip.index, 3);

@@ -6,7 +6,7 @@ use gltf::animation::{Interpolation, Property};
 
 use super::accessor::read_f64;
 use super::{Ctx, Local};
-use crate::Result;
+use npr_geom::Result;
 
 /// One animation: its channels on node TRS and the time range they cover.
 #[derive(Debug)]

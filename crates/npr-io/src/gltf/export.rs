@@ -23,7 +23,7 @@ use gltf::json::mesh::{Mode, MorphTarget, Primitive, Semantic};
 use gltf::json::validation::Checked::Valid;
 use gltf::json::{Accessor, Animation, Asset, Buffer, Index, Mesh, Node, Root, Scene, Value};
 
-use crate::{GeomError, Result, TriMesh};
+use npr_geom::{GeomError, Result, TriMesh};
 
 /// How [`write_morph_animation`] and the in-memory encoders write a motion sequence.
 #[derive(Clone, Debug, PartialEq)]

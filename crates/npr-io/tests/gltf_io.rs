@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use base64::Engine as _;
-use npr_geom::io::gltf::GltfAsset;
 use npr_geom::{DVec3, GeomError, TriMesh};
+use npr_io::gltf::GltfAsset;
 
 fn data_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/gltf");

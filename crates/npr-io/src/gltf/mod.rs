@@ -3,7 +3,7 @@
 //!
 //! Every mesh is welded by exact rest position (exporters split vertices along UV and normal
 //! seams), with one weld map computed from the rest pose and reused for every frame, so the rest
-//! mesh and all frames of all clips share one [`FaceList`](crate::FaceList).
+//! mesh and all frames of all clips share one [`FaceList`](npr_geom::FaceList).
 //!
 //! Supported: triangle, strip and fan primitives; node hierarchies with TRS or matrix transforms;
 //! skins with any number of `JOINTS_n`/`WEIGHTS_n` sets; LINEAR, STEP and CUBICSPLINE
@@ -28,7 +28,7 @@ pub use self::export::{
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat4, DQuat, DVec3};
+use glam::{DAffine3, DMat4, DQuat, DVec3};
 use gltf::accessor::Dimensions;
 use gltf::json::validation::Checked;
 use gltf::mesh::Mode;
@@ -36,7 +36,8 @@ use gltf::scene::Transform;
 
 use self::animation::Clip;
 use self::skin::Skin;
-use crate::{GeomError, Result, TriMesh};
+use crate::skinning::{SkinWeights, linear_blend_skinning};
+use npr_geom::{GeomError, Result, TriMesh};
 
 /// One animation clip of a [`GltfAsset`].
 #[derive(Clone, Debug, PartialEq)]
@@ -64,8 +65,11 @@ pub struct GltfAsset {
     path: PathBuf,
     rig: Rig,
     clips: Vec<Clip>,
-    /// How to compute each welded vertex.
-    sources: Vec<Source>,
+    /// `#V by 3` positions of the welded vertices in their meshes, before any node or skin.
+    locals: Vec<DVec3>,
+    /// What moves each welded vertex, over the bones of [`Rig::bone_transforms`]: one node
+    /// (weight 1) for a vertex that is not skinned, its skin's joints otherwise.
+    weights: SkinWeights,
     rest: TriMesh,
 }
 
@@ -78,8 +82,6 @@ struct Rig {
     /// Every node, each after its parent.
     order: Vec<usize>,
     skins: Vec<Skin>,
-    /// `(joint, weight)` pairs that [`Skinning`] ranges point into.
-    influences: Vec<(u32, f64)>,
 }
 
 /// Error context: the file being read.
@@ -120,23 +122,6 @@ impl Local {
             } => DMat4::from_scale_rotation_translation(scale, rotation, translation),
         }
     }
-}
-
-/// One vertex of the scene mesh: its position in its mesh and what moves it.
-#[derive(Clone, Copy, Debug)]
-struct Source {
-    local: DVec3,
-    /// The node instancing the mesh; it places the vertex unless the vertex is skinned.
-    node: usize,
-    skinning: Option<Skinning>,
-}
-
-/// A skinned vertex: skin index and its range in [`Rig::influences`].
-#[derive(Clone, Copy, Debug)]
-struct Skinning {
-    skin: usize,
-    start: usize,
-    len: usize,
 }
 
 impl GltfAsset {
@@ -183,22 +168,24 @@ impl GltfAsset {
                     "the file has no scene; add a scene listing the mesh nodes",
                 )
             })?;
-        let geometry = gather(ctx, &document, &buffers, &skins, &scene)?;
+        let rig = Rig {
+            nodes,
+            parents,
+            order,
+            skins,
+        };
+        let geometry = gather(ctx, &document, &buffers, &rig, &scene)?;
         if geometry.triangles.is_empty() {
             return Err(ctx.err(
                 format!("scene {}", scene.index()),
                 "the scene contains no triangles; check that the file has mesh nodes in its default scene",
             ));
         }
-
-        let rig = Rig {
-            nodes,
-            parents,
-            order,
-            skins,
-            influences: geometry.influences,
-        };
-        let unwelded = rig.deform(&geometry.sources, &rig.world(&rig.nodes));
+        let bones = rig.bone_count();
+        let unwelded_weights = SkinWeights::from_rows(bones, geometry.rows.clone())?;
+        let rest_transforms = rig.bone_transforms(&rig.world(&rig.nodes));
+        let unwelded =
+            linear_blend_skinning(&geometry.locals, &unwelded_weights, &rest_transforms)?;
         let (map, representatives) = weld_exact(&unwelded);
         let faces: Vec<[u32; 3]> = geometry
             .triangles
@@ -211,10 +198,17 @@ impl GltfAsset {
             path: path.to_path_buf(),
             rig,
             clips,
-            sources: representatives
+            locals: representatives
                 .iter()
-                .map(|&i| geometry.sources[i])
+                .map(|&i| geometry.locals[i])
                 .collect(),
+            weights: SkinWeights::from_rows(
+                bones,
+                representatives
+                    .iter()
+                    .map(|&i| geometry.rows[i].clone())
+                    .collect(),
+            )?,
             rest,
         })
     }
@@ -291,7 +285,8 @@ impl GltfAsset {
         let time = time.clamp(0.0, c.duration);
         let mut pose = self.rig.nodes.clone();
         c.apply(&mut pose, time);
-        let positions = self.rig.deform(&self.sources, &self.rig.world(&pose));
+        let transforms = self.rig.bone_transforms(&self.rig.world(&pose));
+        let positions = linear_blend_skinning(&self.locals, &self.weights, &transforms)?;
         let name = format!("{}#clip={}@t={time}", self.rest.name(), c.name);
         self.rest.with_positions(name, positions)
     }
@@ -334,22 +329,33 @@ impl Rig {
         world
     }
 
-    /// Positions of `sources` for the node world matrices `world`.
-    fn deform(&self, sources: &[Source], world: &[DMat4]) -> Vec<DVec3> {
-        let joints: Vec<Vec<DMat4>> = self.skins.iter().map(|s| s.joint_matrices(world)).collect();
-        sources
+    /// Bones of the asset's [`SkinWeights`]: every node, then the joints of every skin in skin
+    /// order.
+    fn bone_count(&self) -> usize {
+        self.parents.len() + self.skins.iter().map(Skin::joint_count).sum::<usize>()
+    }
+
+    /// The bone of joint 0 of every skin.
+    fn skin_offsets(&self) -> Vec<usize> {
+        self.skins
             .iter()
-            .map(|s| match s.skinning {
-                None => world[s.node].transform_point3(s.local),
-                Some(Skinning { skin, start, len }) => {
-                    let skin_matrix = self.influences[start..start + len]
-                        .iter()
-                        .fold(DMat4::ZERO, |m, &(joint, w)| {
-                            m + joints[skin][joint as usize] * w
-                        });
-                    skin_matrix.transform_point3(s.local)
-                }
+            .scan(self.parents.len(), |next, skin| {
+                let first = *next;
+                *next += skin.joint_count();
+                Some(first)
             })
+            .collect()
+    }
+
+    /// `#B` bone transforms for the node world matrices `world`: each node's world matrix (which
+    /// places the vertices of the meshes it instances), then `globalTransform(joint) ·
+    /// inverseBindMatrix` of every joint of every skin.
+    fn bone_transforms(&self, world: &[DMat4]) -> Vec<DAffine3> {
+        world
+            .iter()
+            .copied()
+            .chain(self.skins.iter().flat_map(|s| s.joint_matrices(world)))
+            .map(DAffine3::from_mat4)
             .collect()
     }
 }
@@ -543,8 +549,10 @@ fn hierarchy(ctx: Ctx<'_>, document: &gltf::Document) -> Result<(Vec<Option<usiz
 
 /// The unwelded scene mesh.
 struct Geometry {
-    sources: Vec<Source>,
-    influences: Vec<(u32, f64)>,
+    /// Every vertex's position in its mesh.
+    locals: Vec<DVec3>,
+    /// Every vertex's `(bone, weight)` pairs over the bones of [`Rig::bone_transforms`].
+    rows: Vec<Vec<(u32, f64)>>,
     triangles: Vec<[u32; 3]>,
 }
 
@@ -553,14 +561,15 @@ fn gather(
     ctx: Ctx<'_>,
     document: &gltf::Document,
     buffers: &[Vec<u8>],
-    skins: &[Skin],
+    rig: &Rig,
     scene: &gltf::Scene<'_>,
 ) -> Result<Geometry> {
     let mut geometry = Geometry {
-        sources: Vec::new(),
-        influences: Vec::new(),
+        locals: Vec::new(),
+        rows: Vec::new(),
         triangles: Vec::new(),
     };
+    let skin_offsets = rig.skin_offsets();
     let nodes: Vec<gltf::Node<'_>> = document.nodes().collect();
     let mut stack: Vec<usize> = scene.nodes().map(|n| n.index()).collect();
     stack.reverse();
@@ -574,19 +583,12 @@ fn gather(
                 .rev(),
         );
         let Some(mesh) = node.mesh() else { continue };
-        let skin = node.skin().map(|s| s.index());
+        let skin = node
+            .skin()
+            .map(|s| (&rig.skins[s.index()], skin_offsets[s.index()]));
         for primitive in mesh.primitives() {
             let element = format!("mesh {} primitive {}", mesh.index(), primitive.index());
-            add_primitive(
-                ctx,
-                buffers,
-                skins,
-                &primitive,
-                &element,
-                i,
-                skin,
-                &mut geometry,
-            )?;
+            add_primitive(ctx, buffers, &primitive, &element, i, skin, &mut geometry)?;
         }
     }
     Ok(geometry)
@@ -596,11 +598,10 @@ fn gather(
 fn add_primitive(
     ctx: Ctx<'_>,
     buffers: &[Vec<u8>],
-    skins: &[Skin],
     primitive: &gltf::Primitive<'_>,
     element: &str,
     node: usize,
-    skin: Option<usize>,
+    skin: Option<(&Skin, usize)>,
     geometry: &mut Geometry,
 ) -> Result<()> {
     let mode = primitive.mode();
@@ -626,7 +627,7 @@ fn add_primitive(
             .map(DVec3::from_slice)
             .collect();
     let n = local.len();
-    let base = geometry.sources.len();
+    let base = geometry.locals.len();
     if u32::try_from(base + n).is_err() {
         return Err(ctx.err(
             element,
@@ -669,40 +670,24 @@ fn add_primitive(
         .extend(triangles.iter().map(|t| t.map(|v| base32 + v)));
 
     match skin {
-        None => geometry.sources.extend(local.iter().map(|&p| Source {
-            local: p,
-            node,
-            skinning: None,
-        })),
-        Some(skin) => {
-            let influences = skin::read_influences(
-                ctx,
-                buffers,
-                primitive,
-                element,
-                n,
-                skins[skin].joint_count(),
-            )?;
-            let offset = geometry.influences.len();
-            geometry.influences.extend(&influences.pairs);
+        // A vertex outside any skin follows the node that instances its mesh.
+        None => geometry
+            .rows
+            .extend((0..n).map(|_| vec![(node as u32, 1.0)])),
+        Some((skin, first_bone)) => {
+            let influences =
+                skin::read_influences(ctx, buffers, primitive, element, n, skin.joint_count())?;
             geometry
-                .sources
-                .extend(
-                    local
+                .rows
+                .extend(influences.ranges.iter().map(|&(start, len)| {
+                    influences.pairs[start..start + len]
                         .iter()
-                        .zip(&influences.ranges)
-                        .map(|(&p, &(start, len))| Source {
-                            local: p,
-                            node,
-                            skinning: Some(Skinning {
-                                skin,
-                                start: offset + start,
-                                len,
-                            }),
-                        }),
-                );
+                        .map(|&(joint, w)| (first_bone as u32 + joint, w))
+                        .collect()
+                }));
         }
     }
+    geometry.locals.extend(local);
     Ok(())
 }
 
@@ -946,17 +931,16 @@ mod tests {
         let stat = asset.static_mesh().unwrap();
         assert_eq!(stat.positions(), rest.positions());
 
-        let sums: Vec<f64> = asset
-            .sources
-            .iter()
-            .map(|s| {
-                let k = s.skinning.unwrap();
-                asset.rig.influences[k.start..k.start + k.len]
-                    .iter()
-                    .map(|&(_, w)| w)
-                    .sum()
-            })
-            .collect();
+        // Every vertex is skinned (no weight on a node's own bone) with weights summing to 1.
+        let nodes = asset.rig.parents.len() as u32;
+        assert!(
+            (0..asset.weights.vertex_count()).all(|v| asset
+                .weights
+                .row(v)
+                .iter()
+                .all(|&(bone, _)| bone >= nodes))
+        );
+        let sums = asset.weights.row_sums();
         assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-15), "{sums:?}");
 
         assert_eq!(

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use glam::DVec3;
 
-use crate::{GeomError, Result, TriMesh};
+use npr_geom::{GeomError, Result, TriMesh};
 
 /// Reads an OBJ file; the mesh is named after the path.
 pub fn read_obj(path: impl AsRef<Path>) -> Result<TriMesh> {

@@ -6,7 +6,7 @@ use gltf::accessor::Dimensions;
 
 use super::Ctx;
 use super::accessor::{read_f64, read_u32};
-use crate::Result;
+use npr_geom::Result;
 
 /// A skin: the joint nodes and their inverse bind matrices (identity when the file has none).
 #[derive(Debug)]

@@ -10,7 +10,7 @@ use npr_geom::DVec3;
 
 pub use glam::DAffine3;
 
-use crate::{DataError, Result};
+use npr_geom::{GeomError, Result};
 
 /// Per-vertex skinning weights in compressed-row form.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,7 +32,7 @@ impl SkinWeights {
         for (v, row) in rows.into_iter().enumerate() {
             for (b, w) in row {
                 if b as usize >= bones || !w.is_finite() || w < 0.0 {
-                    return Err(DataError::InvalidArgument {
+                    return Err(GeomError::InvalidArgument {
                         name: "weights",
                         message: format!(
                             "vertex {v}: weight {w} for bone {b} (there are {bones} bones; \
@@ -56,7 +56,7 @@ impl SkinWeights {
     /// Builds the weights from a dense `#V by #B` row-major matrix.
     pub fn from_dense(vertices: usize, bones: usize, dense: &[f64]) -> Result<Self> {
         if dense.len() != vertices * bones {
-            return Err(DataError::InvalidArgument {
+            return Err(GeomError::InvalidArgument {
                 name: "dense",
                 message: format!("{} values for a {vertices} by {bones} matrix", dense.len()),
             });
@@ -128,7 +128,7 @@ pub fn linear_blend_skinning(
     transforms: &[DAffine3],
 ) -> Result<Vec<DVec3>> {
     if rest.len() != weights.vertex_count() || transforms.len() < weights.bone_count() {
-        return Err(DataError::InvalidArgument {
+        return Err(GeomError::InvalidArgument {
             name: "transforms",
             message: format!(
                 "{} rest vertices, {} weighted vertices, {} transforms for {} bones",

@@ -10,7 +10,7 @@ use gltf::accessor::{DataType, Dimensions};
 use gltf::buffer::Source;
 
 use super::Ctx;
-use crate::Result;
+use npr_geom::Result;
 
 /// Length of the GLB file header (magic, version, length).
 const GLB_HEADER: usize = 12;
@@ -426,7 +426,7 @@ mod tests {
     use std::path::PathBuf;
 
     use super::*;
-    use crate::GeomError;
+    use npr_geom::GeomError;
 
     fn glb(version: u32, chunks: &[(&[u8; 4], &[u8])]) -> Vec<u8> {
         let mut out = b"glTF".to_vec();
