@@ -19,7 +19,13 @@ fn cargo() -> Command {
 fn architecture_doc_draws_the_crate_graph_of_the_manifests() {
     let root = workspace_root();
     let output = cargo()
-        .args(["metadata", "--no-deps", "--offline", "--format-version", "1"])
+        .args([
+            "metadata",
+            "--no-deps",
+            "--offline",
+            "--format-version",
+            "1",
+        ])
         .current_dir(&root)
         .output()
         .expect("cargo runs");

@@ -385,6 +385,39 @@ pub fn compare_dense(actual: &[f64], expected: &[f64]) -> Result<Comparison, Str
     Ok(cmp)
 }
 
+/// The workspace's internal dependency graph as a Mermaid block, from `cargo metadata
+/// --no-deps` JSON: one `a --> b` line per normal (not dev or build) dependency of a workspace
+/// crate on another, sorted; the tests crate and xtask are left out (they depend on everything).
+pub fn crate_graph(metadata: &serde_json::Value) -> String {
+    let packages = metadata["packages"].as_array().cloned().unwrap_or_default();
+    let names: std::collections::BTreeSet<String> = packages
+        .iter()
+        .filter_map(|p| p["name"].as_str().map(str::to_owned))
+        .collect();
+    let mut edges = std::collections::BTreeSet::new();
+    for p in &packages {
+        let Some(name) = p["name"].as_str() else {
+            continue;
+        };
+        if name == "npr-tests" || name == "xtask" {
+            continue;
+        }
+        for d in p["dependencies"].as_array().into_iter().flatten() {
+            let dep = d["name"].as_str().unwrap_or_default();
+            if d["kind"].is_null() && names.contains(dep) {
+                edges.insert(format!("    {name} --> {dep}"));
+            }
+        }
+    }
+    let mut out = String::from("```mermaid\ngraph TD\n");
+    for e in &edges {
+        out.push_str(e);
+        out.push('\n');
+    }
+    out.push_str("```\n");
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

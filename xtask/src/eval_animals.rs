@@ -146,7 +146,7 @@ fn transfer_all(
 }
 
 pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
-    let paths = DataPaths::workspace_default();
+    let paths = DataPaths::beside(&crate::workspace_root());
     if !paths.shared_available() {
         bail!(
             "{}: the shared data folder is not there; eval-animals needs the Sumner & Popović \

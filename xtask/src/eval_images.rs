@@ -132,7 +132,7 @@ struct Timings {
 
 pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
     let start = Instant::now();
-    let paths = DataPaths::workspace_default();
+    let paths = DataPaths::beside(&crate::workspace_root());
     if !paths.shared_available() {
         bail!(
             "{}: the shared data folder is not there; eval-images needs its meshes (set \

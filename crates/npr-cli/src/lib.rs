@@ -11,7 +11,7 @@
 //! `refine`, the per-identity refinement α of a model fitted for target templates, and
 //! `train-diffusion` / `generate`, new poses sampled from a per-identity diffusion model.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -77,12 +77,6 @@ pub fn run(command: &Command) -> Result<()> {
         Command::TrainDiffusion(args) => train_diffusion::run(args),
         Command::Generate(args) => generate::run(args),
     }
-}
-
-/// The repository's `assets/` folder (the embedded default data).
-fn assets_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets");
-    dir.canonicalize().unwrap_or(dir)
 }
 
 /// Runs `f`, returning its value and the elapsed milliseconds.

@@ -328,7 +328,8 @@ mod tests {
 
     #[test]
     fn renders_an_obj_and_rejects_a_clip_for_it() {
-        let mesh = crate::assets_dir().join("golden/tetrahedron.obj");
+        let mesh =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/golden/tetrahedron.obj");
         let out = std::env::temp_dir().join(format!("npr-render-test-{}.png", std::process::id()));
         let (mesh, out) = (mesh.to_str().unwrap(), out.to_str().unwrap());
         let args = parse(&[

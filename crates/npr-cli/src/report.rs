@@ -15,12 +15,14 @@ use npr_io::gltf::GltfAsset;
 use npr_io::obj::write_obj;
 use npr_io::{MeshFile, open_mesh_file};
 
-use crate::{assets_dir, ensure_dir, timed};
+use crate::{ensure_dir, timed};
 
 /// Options of `npr report`.
 #[derive(Args, Debug)]
 pub struct ReportArgs {
-    /// Meshes to inspect (.obj, .glb or .gltf). Default: the characters bundled in assets/gltf.
+    /// Meshes to inspect (.obj, .glb or .gltf; the repository bundles two characters in
+    /// assets/gltf).
+    #[arg(required = true)]
     meshes: Vec<PathBuf>,
     /// Folder for the cleaned, normalized meshes and their keypoints.
     #[arg(long, default_value = "target/npr-report")]
@@ -41,23 +43,10 @@ pub struct ReportArgs {
 
 /// Runs the report on every mesh; fails after reporting all of them if any failed.
 pub fn run(args: &ReportArgs) -> Result<()> {
-    let meshes = if args.meshes.is_empty() {
-        let dir = assets_dir().join("gltf");
-        let defaults: Vec<PathBuf> = ["CesiumMan.glb", "Fox.glb"]
-            .iter()
-            .map(|f| dir.join(f))
-            .collect();
-        println!(
-            "no mesh given: reporting on the bundled characters in {}",
-            dir.display()
-        );
-        defaults
-    } else {
-        args.meshes.clone()
-    };
+    let meshes = &args.meshes;
     ensure_dir(&args.out)?;
     let mut failed = 0;
-    for path in &meshes {
+    for path in meshes {
         if let Err(e) = report_one(path, args) {
             failed += 1;
             eprintln!("error: {e:#}");

@@ -23,7 +23,7 @@ pub struct TrainDiffusionArgs {
     model: PathBuf,
     /// The source identity's training poses, whose latents the model learns: a .poseset(.gz)
     /// cache, a folder of OBJ files (with `template.obj`) or a glTF/GLB with animation clips.
-    /// Default: the embedded body's training poses (assets/body/train.poseset.gz).
+    /// Default: the embedded body's training poses (assets/body/train.poseset.gz, compiled in).
     #[arg(long, short)]
     poses: Option<PathBuf>,
     /// Sizes: `small` (width 64, 3 blocks; trains on a CPU) or `paper` (SALAD's width 512,
@@ -56,12 +56,11 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
     let model_dir = model_folder(&args.model)?;
     let model = PoseModel::load(&model_dir, &Device::Cpu)
         .with_context(|| format!("loading the model in {}", model_dir.display()))?;
-    let poses_path = args
-        .poses
-        .clone()
-        .unwrap_or_else(|| crate::assets_dir().join("body/train.poseset.gz"));
-    let poses = open_poses(&poses_path, &PoseFileOptions::default())
-        .with_context(|| format!("reading the training poses {}", poses_path.display()))?;
+    let poses = match &args.poses {
+        Some(path) => open_poses(path, &PoseFileOptions::default())
+            .with_context(|| format!("reading the training poses {}", path.display()))?,
+        None => npr_data::embedded::default_body()?.train,
+    };
     let config = match args.config.as_str() {
         "small" => DiffusionConfig::small(),
         "paper" => DiffusionConfig::paper(),
@@ -81,7 +80,9 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         model_dir.display(),
         model.variant(),
         poses.len(),
-        poses_path.display(),
+        args.poses
+            .as_ref()
+            .map_or("the embedded body".into(), |p| p.display().to_string()),
         options.steps,
         options.batch,
         options.lr

@@ -16,7 +16,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/images").into());
     std::fs::create_dir_all(&out)?;
-    let model = AnnyModel::load(fetch::data_root(&fetch::default_dir()))?;
+    let model = AnnyModel::load(fetch::data_root(&fetch::dir_in(std::path::Path::new(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../.."),
+    ))))?;
     let config = BenchmarkConfig::default();
     let poses = &config.test_rotations(&model)?[..6];
     let ids = config.identities();

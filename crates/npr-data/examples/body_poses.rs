@@ -18,7 +18,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let count: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(300);
     let out = args.get(2).map(std::path::PathBuf::from);
-    let model = AnnyModel::load(fetch::data_root(&fetch::default_dir()))?;
+    let model = AnnyModel::load(fetch::data_root(&fetch::dir_in(std::path::Path::new(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../.."),
+    ))))?;
     let config = BenchmarkConfig::default();
     let regions = Regions::new(model.rig(), model.weights());
     let default = MacroParams::default();

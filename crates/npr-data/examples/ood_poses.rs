@@ -33,7 +33,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .into()
         });
     let count: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(6);
-    let model = AnnyModel::load(fetch::data_root(&fetch::default_dir()))?;
+    let model = AnnyModel::load(fetch::data_root(&fetch::dir_in(std::path::Path::new(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../.."),
+    ))))?;
     let config = BenchmarkConfig {
         test_poses: count,
         ood_poses: count,

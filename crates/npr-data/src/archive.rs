@@ -1,18 +1,23 @@
-//! Unpacking `*.tar.xz` and `*.xz` archives into a cache folder with the system `tar` and `xz`.
+//! Unpacking `*.tar.xz` and `*.xz` archives into a cache folder (the `tar` and `xz2` crates; no
+//! program on the `PATH` is needed).
 //!
 //! Archives are never unpacked in place. Each archive goes to `<cache>/<stem>/`, unpacked first
 //! into a temporary sibling and renamed when complete, so a concurrent or interrupted run never
 //! leaves a half-unpacked folder behind that later looks complete.
 
+use std::fs::File;
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+use xz2::read::XzDecoder;
 
 use crate::{DataError, Result};
 
 /// Unpacks `archive` (a `.tar.xz`) into `<cache>/<stem>/` unless that folder already exists;
 /// returns the folder. `<stem>` is the file name without `.tar.xz`.
 ///
-/// Needs `tar` with xz support on the `PATH`; fails with [`DataError::Command`] otherwise.
+/// Entries that would land outside the folder (absolute paths, `..`) are refused by the `tar`
+/// crate's `unpack`; a corrupt archive fails with [`DataError::Parse`] naming it.
 pub fn unpack_tar_xz(archive: &Path, cache: &Path) -> Result<PathBuf> {
     let stem = stem_of(archive, ".tar.xz")?;
     let dest = cache.join(&stem);
@@ -20,12 +25,12 @@ pub fn unpack_tar_xz(archive: &Path, cache: &Path) -> Result<PathBuf> {
         return Ok(dest);
     }
     let tmp = fresh_temp(cache, &stem)?;
-    let mut cmd = Command::new("tar");
-    cmd.arg("-xJf").arg(archive).arg("-C").arg(&tmp);
-    run(
-        &mut cmd,
-        "install tar and xz-utils (Debian: apt-get install tar xz-utils)",
-    )?;
+    let file = File::open(archive).map_err(DataError::io(archive))?;
+    let mut tar = tar::Archive::new(XzDecoder::new(BufReader::new(file)));
+    if let Err(e) = tar.unpack(&tmp) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(corrupt(archive, &e));
+    }
     finish(&tmp, &dest)
 }
 
@@ -40,15 +45,25 @@ pub fn unpack_xz(archive: &Path, cache: &Path) -> Result<PathBuf> {
     }
     let tmp = fresh_temp(cache, &stem)?;
     let out_path = tmp.join(&stem);
-    let out = std::fs::File::create(&out_path).map_err(DataError::io(&out_path))?;
-    let mut cmd = Command::new("xz");
-    cmd.arg("-dc").arg(archive).stdout(out);
-    run(
-        &mut cmd,
-        "install xz-utils (Debian: apt-get install xz-utils)",
-    )?;
+    let mut out = File::create(&out_path).map_err(DataError::io(&out_path))?;
+    let input = File::open(archive).map_err(DataError::io(archive))?;
+    if let Err(e) = std::io::copy(&mut XzDecoder::new(BufReader::new(input)), &mut out) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(corrupt(archive, &e));
+    }
     finish(&tmp, &dest)?;
     Ok(file)
+}
+
+fn corrupt(archive: &Path, e: &std::io::Error) -> DataError {
+    DataError::Parse {
+        path: archive.to_path_buf(),
+        line: 0,
+        message: format!(
+            "cannot unpack ({e}); the archive is damaged or not xz-compressed: restore it from \
+             the shared data"
+        ),
+    }
 }
 
 fn stem_of(archive: &Path, suffix: &str) -> Result<String> {
@@ -93,22 +108,51 @@ fn finish(tmp: &Path, dest: &Path) -> Result<PathBuf> {
     }
 }
 
-/// Runs `cmd`, turning a failure to start or a non-zero exit into [`DataError::Command`].
-pub(crate) fn run(cmd: &mut Command, install_hint: &str) -> Result<std::process::Output> {
-    let line = format!("{cmd:?}");
-    let output = cmd.output().map_err(|e| DataError::Command {
-        command: line.clone(),
-        message: format!("could not start it ({e}); {install_hint}"),
-    })?;
-    if !output.status.success() {
-        return Err(DataError::Command {
-            command: line,
-            message: format!(
-                "{}: {}",
-                output.status,
-                String::from_utf8_lossy(&output.stderr).trim()
-            ),
-        });
+#[cfg(test)]
+mod tests {
+    use std::io::Write;
+
+    use super::*;
+
+    fn xz(bytes: &[u8]) -> Vec<u8> {
+        let mut enc = xz2::write::XzEncoder::new(Vec::new(), 6);
+        enc.write_all(bytes).unwrap();
+        enc.finish().unwrap()
     }
-    Ok(output)
+
+    #[test]
+    fn unpacks_tar_xz_and_xz_once_and_refuses_damaged_archives_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut tar = tar::Builder::new(Vec::new());
+        let body = b"v 0 0 0\n";
+        let mut header = tar::Header::new_gnu();
+        header.set_size(body.len() as u64);
+        header.set_mode(0o644);
+        header.set_cksum();
+        tar.append_data(&mut header, "set/a.obj", &body[..])
+            .unwrap();
+        let archive = dir.path().join("set.tar.xz");
+        std::fs::write(&archive, xz(&tar.into_inner().unwrap())).unwrap();
+        let cache = dir.path().join("cache");
+        let out = unpack_tar_xz(&archive, &cache).unwrap();
+        assert_eq!(std::fs::read(out.join("set/a.obj")).unwrap(), body);
+        // Unpacked once: a second call reuses the folder even when the archive is gone.
+        std::fs::remove_file(&archive).unwrap();
+        assert_eq!(unpack_tar_xz(&archive, &cache).unwrap(), out);
+
+        let single = dir.path().join("mesh.obj.xz");
+        std::fs::write(&single, xz(body)).unwrap();
+        let file = unpack_xz(&single, &cache).unwrap();
+        assert_eq!(std::fs::read(&file).unwrap(), body);
+
+        let damaged = dir.path().join("broken.tar.xz");
+        std::fs::write(&damaged, b"not xz at all").unwrap();
+        let err = unpack_tar_xz(&damaged, &cache).unwrap_err().to_string();
+        assert!(
+            err.contains("broken.tar.xz") && err.contains("damaged"),
+            "{err}"
+        );
+        assert!(!cache.join("broken").exists());
+        assert!(unpack_tar_xz(Path::new("set.zip"), &cache).is_err());
+    }
 }

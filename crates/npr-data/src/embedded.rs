@@ -15,7 +15,9 @@
 //! | `ood-00.poseset.gz`, `ood-10.poseset.gz` | test identities 00 and 10 at rest | the same out-of-distribution poses (ground truth) |
 //!
 //! `identities.json` lists the seeds and the two identities' parameters.
-//! `cargo xtask make-body-benchmark --assets` regenerates it all.
+//! `cargo xtask make-body-benchmark --assets` regenerates it all. With the feature
+//! `embedded-body` (default) the seven caches are compiled into the crate and
+//! [`default_body`] decodes them from memory: a binary built from it runs anywhere.
 
 use std::path::{Path, PathBuf};
 
@@ -53,23 +55,64 @@ pub struct EmbeddedBody {
     pub ood_tests: Vec<PoseSet>,
 }
 
-/// `assets/body/` of the workspace.
-pub fn assets_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/body")
-}
-
 fn gz_path(dir: &Path, stem: &str) -> PathBuf {
     dir.join(format!("{stem}.poseset.gz"))
 }
 
-/// Loads the committed sets from [`assets_dir`].
-pub fn default_body() -> Result<EmbeddedBody> {
-    load_from(&assets_dir())
+/// The committed files, compiled into the crate (feature `embedded-body`, on by default: about
+/// 2.7 MB), so a binary finds them wherever it runs, without the repository beside it.
+#[cfg(feature = "embedded-body")]
+mod files {
+    /// `(stem, gzip cache)` of every set of the embedded body.
+    pub(super) const SETS: [(&str, &[u8]); 7] = [
+        (
+            "train",
+            include_bytes!("../../../assets/body/train.poseset.gz"),
+        ),
+        (
+            "test-source",
+            include_bytes!("../../../assets/body/test-source.poseset.gz"),
+        ),
+        (
+            "test-00",
+            include_bytes!("../../../assets/body/test-00.poseset.gz"),
+        ),
+        (
+            "test-10",
+            include_bytes!("../../../assets/body/test-10.poseset.gz"),
+        ),
+        (
+            "ood-source",
+            include_bytes!("../../../assets/body/ood-source.poseset.gz"),
+        ),
+        (
+            "ood-00",
+            include_bytes!("../../../assets/body/ood-00.poseset.gz"),
+        ),
+        (
+            "ood-10",
+            include_bytes!("../../../assets/body/ood-10.poseset.gz"),
+        ),
+    ];
 }
 
-/// Loads the sets from `dir` (laid out as [`assets_dir`]).
+/// The embedded body, decoded from the files compiled into the crate (`assets/body/` of the
+/// repository when it was built; feature `embedded-body`).
+#[cfg(feature = "embedded-body")]
+pub fn default_body() -> Result<EmbeddedBody> {
+    assemble(|stem| {
+        let (_, bytes) = files::SETS
+            .iter()
+            .find(|(s, _)| *s == stem)
+            .expect("every stem of the embedded body is compiled in");
+        PoseSet::from_cache_gz_bytes(format!("assets/body/{stem}.poseset.gz (embedded)"), bytes)
+    })
+}
+
+/// Loads the sets from a folder laid out as `assets/body/` (for example one that
+/// [`write_default_body`] wrote).
 pub fn load_from(dir: &Path) -> Result<EmbeddedBody> {
-    let read = |stem: &str| {
+    assemble(|stem| {
         let path = gz_path(dir, stem);
         if !path.is_file() {
             return Err(DataError::Missing {
@@ -80,7 +123,11 @@ pub fn load_from(dir: &Path) -> Result<EmbeddedBody> {
             });
         }
         PoseSet::read_cache_gz(path)
-    };
+    })
+}
+
+/// The body's sets, each read by `read(stem)`.
+fn assemble(read: impl Fn(&str) -> Result<PoseSet>) -> Result<EmbeddedBody> {
     let identities = |stem: fn(usize) -> String| {
         TEST_IDENTITIES
             .iter()

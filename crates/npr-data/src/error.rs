@@ -129,15 +129,6 @@ pub enum DataError {
         message: String,
     },
 
-    /// An external command (tar, xz, pip) failed or could not be started.
-    #[error("`{command}` failed: {message}")]
-    Command {
-        /// The command line.
-        command: String,
-        /// Exit status and standard error, or why it could not start, and what to do.
-        message: String,
-    },
-
     /// A downloaded file whose SHA-256 is not the recorded one.
     #[error(
         "{}: SHA-256 is {found}, expected {expected}; the download is damaged or not the pinned release: delete it and fetch again",

@@ -206,7 +206,10 @@ mod tests {
         let missing = InputKind::of(&dir.path().join("gone.obj")).unwrap_err();
         assert!(matches!(missing, DataError::Io { .. }), "{missing:?}");
         let missing_unknown = InputKind::of(&dir.path().join("gone.stl")).unwrap_err();
-        assert!(missing_unknown.to_string().contains(".obj"), "{missing_unknown}");
+        assert!(
+            missing_unknown.to_string().contains(".obj"),
+            "{missing_unknown}"
+        );
         let one = dir.path().join("one.obj");
         std::fs::write(&one, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
         let one_mesh = open_poses(&one, &PoseFileOptions::default()).unwrap_err();

@@ -18,23 +18,17 @@ pub struct DataPaths {
 }
 
 impl DataPaths {
-    /// `../shared/data` beside the workspace and `target/shared-data/` inside it, resolved from
-    /// this crate's location at compile time. `NPR_SHARED_DATA` and `NPR_DATA_CACHE` override
-    /// them at run time.
-    pub fn workspace_default() -> Self {
+    /// For a workspace at `workspace`: `../shared/data` beside it and `target/shared-data/` inside
+    /// it; the variables `NPR_SHARED_DATA` and `NPR_DATA_CACHE` override them at run time. The
+    /// caller (xtask, a test) says where its workspace is: nothing is resolved from where this
+    /// crate was compiled.
+    pub fn beside(workspace: &Path) -> Self {
         let shared = std::env::var_os("NPR_SHARED_DATA")
             .map(PathBuf::from)
-            .unwrap_or_else(|| {
-                PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-            });
+            .unwrap_or_else(|| workspace.join("../shared/data"));
         let cache = std::env::var_os("NPR_DATA_CACHE")
             .map(PathBuf::from)
-            .unwrap_or_else(|| {
-                PathBuf::from(concat!(
-                    env!("CARGO_MANIFEST_DIR"),
-                    "/../../target/shared-data"
-                ))
-            });
+            .unwrap_or_else(|| workspace.join("target/shared-data"));
         Self { shared, cache }
     }
 

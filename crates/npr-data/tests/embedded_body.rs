@@ -85,3 +85,26 @@ fn embedded_poses_match_the_samplers() {
         }
     }
 }
+
+/// The sets compiled into the crate are the committed files, set by set and pose by pose.
+#[test]
+fn compiled_in_sets_are_the_committed_files() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/body");
+    let (built, files) = (
+        default_body().unwrap(),
+        npr_data::embedded::load_from(&dir).unwrap(),
+    );
+    let sets = |b: &npr_data::embedded::EmbeddedBody| {
+        let mut all = vec![b.train.clone(), b.test_source.clone(), b.ood_source.clone()];
+        all.extend(b.tests.iter().cloned());
+        all.extend(b.ood_tests.iter().cloned());
+        all
+    };
+    for (a, b) in sets(&built).iter().zip(sets(&files)) {
+        assert_eq!(a.name(), b.name());
+        assert_eq!(a.template().positions(), b.template().positions());
+        for (p, q) in a.poses().iter().zip(b.poses()) {
+            assert_eq!(p.positions(), q.positions());
+        }
+    }
+}

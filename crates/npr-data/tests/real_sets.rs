@@ -8,7 +8,8 @@ use npr_data::lbs::{CHARACTERS, RiggedMesh};
 use npr_data::{DataPaths, PoseSet, characters, sumner};
 
 fn paths() -> Option<DataPaths> {
-    let mut paths = DataPaths::workspace_default();
+    let mut paths =
+        DataPaths::beside(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
     paths.shared = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data").into();
     if let Some(p) = std::env::var_os("NPR_SHARED_DATA") {
         paths.shared = p.into();

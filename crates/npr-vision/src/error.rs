@@ -58,14 +58,6 @@ pub enum VisionError {
         /// Hash found (lowercase hex).
         found: String,
     },
-    /// An external command (pip) failed or could not be started.
-    #[error("`{command}` failed: {message}")]
-    Command {
-        /// The command line.
-        command: String,
-        /// What happened and what to do.
-        message: String,
-    },
     /// The wheel, its TorchScript archive or a weights file does not have the expected content.
     #[error("{}: {element}: {message}", path.display())]
     Checkpoint {

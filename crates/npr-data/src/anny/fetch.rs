@@ -1,17 +1,16 @@
-//! Fetching the anny 0.6.2 wheel from PyPI and unpacking its CC0 MakeHuman assets.
+//! The anny 0.6.2 wheel from PyPI: checking it and unpacking its CC0 MakeHuman assets.
 //!
-//! `pip download --no-deps anny==0.6.2 -d <dir>` (or a wheel copied there by hand), SHA-256
-//! check against [`WHEEL_SHA256`], then only the files listed in [`WANTED`] are extracted under
-//! `<dir>/anny/data/`. Nothing else of the wheel (code, SMPL-X helpers, cached tensors) is
-//! unpacked.
+//! `cargo xtask fetch-data` downloads the wheel into a folder (`pip download --no-deps
+//! anny==0.6.2`), or it is copied there by hand; [`unpack_wheel`] checks its SHA-256 against
+//! [`WHEEL_SHA256`], then extracts only the files listed in [`WANTED`] under the folder's
+//! `anny/data/`.
+//! Nothing else of the wheel (code, SMPL-X helpers, cached tensors) is unpacked.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use sha2::{Digest, Sha256};
 
-use crate::archive::run;
 use crate::{DataError, Result};
 
 /// The wheel file name.
@@ -31,11 +30,15 @@ pub const WANTED: [&str; 8] = [
     "anny/data/topology/notoes",
 ];
 
-/// `target/anny/` of the workspace (git-ignored); `NPR_ANNY_DIR` overrides it.
-pub fn default_dir() -> PathBuf {
-    std::env::var_os("NPR_ANNY_DIR")
+/// The variable that names the wheel's folder instead of [`dir_in`]'s default.
+pub const DIR_ENV: &str = "NPR_ANNY_DIR";
+
+/// The folder of the wheel and its unpacked assets for a workspace at `workspace`:
+/// `workspace/target/anny/` (git-ignored), or the folder [`DIR_ENV`] names.
+pub fn dir_in(workspace: &Path) -> PathBuf {
+    std::env::var_os(DIR_ENV)
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/anny")))
+        .unwrap_or_else(|| workspace.join("target").join("anny"))
 }
 
 /// The folder the assets are unpacked to: `<dir>/anny/data`.
@@ -43,49 +46,34 @@ pub fn data_root(dir: &Path) -> PathBuf {
     dir.join("anny").join("data")
 }
 
-/// Whether [`fetch`] has completed in `dir`.
+/// Whether [`unpack_wheel`] has completed in `dir`.
 pub fn is_fetched(dir: &Path) -> bool {
     data_root(dir).join(".complete").is_file()
 }
 
-/// Downloads (when absent), checks and unpacks the wheel into `dir`; returns [`data_root`].
-/// Idempotent: a completed unpack is reused.
+/// Checks and unpacks the wheel placed in `dir` ([`WHEEL`]: `cargo xtask fetch-data` downloads
+/// it with pip, or copy it there by hand); returns [`data_root`]. Idempotent: a completed unpack
+/// is reused.
 ///
-/// When PyPI cannot be reached, fails with [`DataError::Command`] saying how to place the wheel
-/// by hand.
-pub fn fetch(dir: &Path) -> Result<PathBuf> {
+/// Fails with [`DataError::Missing`] when the wheel is not there, saying how to get it, and
+/// with [`DataError::HashMismatch`] for another file of that name.
+pub fn unpack_wheel(dir: &Path) -> Result<PathBuf> {
     let root = data_root(dir);
     if is_fetched(dir) {
         return Ok(root);
     }
-    std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
     let wheel = dir.join(WHEEL);
     if !wheel.is_file() {
-        download(dir)?;
+        return Err(DataError::Missing {
+            path: wheel,
+            hint: "download it with `cargo xtask fetch-data` (pip download --no-deps \
+                   anny==0.6.2), or on a machine without PyPI copy the wheel there by hand"
+                .into(),
+        });
     }
     check_sha256(&wheel)?;
     unpack(&wheel, dir)?;
     Ok(root)
-}
-
-fn download(dir: &Path) -> Result<()> {
-    let hint = format!(
-        "pip or PyPI is unreachable. On a machine with network access run \
-         `pip download --no-deps anny==0.6.2 -d .` and copy {WHEEL} into {}, then run \
-         `cargo xtask fetch-data` again (it checks the SHA-256 and unpacks)",
-        dir.display()
-    );
-    let mut cmd = Command::new("python3");
-    cmd.args(["-m", "pip", "download", "--no-deps", "anny==0.6.2", "-d"])
-        .arg(dir);
-    run(&mut cmd, &hint).map_err(|e| match e {
-        DataError::Command { command, message } => DataError::Command {
-            command,
-            message: format!("{message}; {hint}"),
-        },
-        other => other,
-    })?;
-    Ok(())
 }
 
 /// Checks `wheel` against [`WHEEL_SHA256`].

@@ -48,7 +48,7 @@ pub fn read_target(path: &Path) -> Result<Target> {
     Ok(out)
 }
 
-/// The anny/MakeHuman body model read from an unpacked wheel ([`super::fetch::fetch`]).
+/// The anny/MakeHuman body model read from an unpacked wheel ([`super::fetch::unpack_wheel`]).
 #[derive(Debug)]
 pub struct AnnyModel {
     root: PathBuf,

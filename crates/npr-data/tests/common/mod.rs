@@ -10,7 +10,8 @@ pub fn model() -> Option<&'static AnnyModel> {
     static MODEL: OnceLock<Option<AnnyModel>> = OnceLock::new();
     MODEL
         .get_or_init(|| {
-            let dir = fetch::default_dir();
+            let dir =
+                fetch::dir_in(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
             if !fetch::is_fetched(&dir) {
                 eprintln!(
                     "skipping: anny assets absent in {} (run `cargo xtask fetch-data`)",

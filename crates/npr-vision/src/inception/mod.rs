@@ -80,7 +80,7 @@ impl InceptionV3 {
         })
     }
 
-    /// Loads the weights written by [`weights::fetch`] (`<dir>/inception_v3_fid.safetensors`).
+    /// Loads the weights written by [`weights::prepare`] (`<dir>/inception_v3_fid.safetensors`).
     ///
     /// Fails with [`VisionError::WeightsMissing`] when the file is absent, naming `cargo xtask
     /// fetch-inception`.
