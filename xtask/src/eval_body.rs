@@ -63,7 +63,7 @@ pub struct EvalRunArgs {
     pub quiet: bool,
     /// Where g samples its keypoints and h looks them up (`posed` or `rest`; default: the
     /// small configuration's).
-    #[arg(long, value_parser = npr_cli::train::parse_sampling)]
+    #[arg(long)]
     pub sampling: Option<SamplingFrame>,
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]

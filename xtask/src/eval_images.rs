@@ -42,7 +42,7 @@ pub struct EvalImagesArgs {
     steps: u64,
     /// Where g samples its keypoints (`posed`, the paper's and the better one across species,
     /// or `rest`).
-    #[arg(long, default_value = "posed", value_parser = npr_cli::train::parse_sampling)]
+    #[arg(long, default_value = "posed")]
     sampling: SamplingFrame,
     /// Frames sampled from each clip of the glTF characters.
     #[arg(long, default_value_t = 40)]

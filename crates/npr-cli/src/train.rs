@@ -47,7 +47,7 @@ pub struct TrainArgs {
     pub config: String,
     /// Where g samples its keypoints and h looks them up: `posed` (the paper's) or `rest` (on
     /// the source template at rest, each keypoint anchored there; npr-nets SamplingFrame).
-    #[arg(long, value_parser = parse_sampling)]
+    #[arg(long)]
     pub sampling: Option<SamplingFrame>,
     /// Optimizer steps (default 2000).
     #[arg(long)]
@@ -87,35 +87,9 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
-/// The network sizes named by `--config`.
-pub fn nets_config(name: &str) -> Result<NetsConfig> {
-    Ok(match name {
-        "small" => NetsConfig::small_rest(),
-        "small-posed" => NetsConfig::small(),
-        "small-authors" => NetsConfig::small_authors(),
-        "paper" | "default" => NetsConfig::default(),
-        file => {
-            let text = std::fs::read_to_string(file).with_context(|| {
-                format!("--config {file}: not `small` or `paper`, and not a readable JSON file")
-            })?;
-            serde_json::from_str(&text)
-                .with_context(|| format!("{file}: not an npr-nets NetsConfig JSON"))?
-        }
-    })
-}
-
-/// `--sampling`: `posed` or `rest`.
-pub fn parse_sampling(name: &str) -> Result<SamplingFrame, String> {
-    match name {
-        "posed" => Ok(SamplingFrame::Posed),
-        "rest" => Ok(SamplingFrame::Rest),
-        _ => Err(format!("`{name}`: expected `posed` or `rest`")),
-    }
-}
-
 /// The network configuration named by `--config`, `--variant` and `--sampling`.
 pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
-    let mut config = args.variant.configure(nets_config(&args.config)?);
+    let mut config = args.variant.configure(args.config.parse::<NetsConfig>()?);
     if let Some(sampling) = args.sampling {
         config.extractor.sampling = sampling;
     }

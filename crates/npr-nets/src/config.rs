@@ -85,6 +85,21 @@ pub enum SamplingFrame {
     Rest,
 }
 
+impl std::str::FromStr for SamplingFrame {
+    type Err = NetsError;
+
+    /// `posed` or `rest`.
+    fn from_str(name: &str) -> Result<Self> {
+        match name {
+            "posed" => Ok(Self::Posed),
+            "rest" => Ok(Self::Rest),
+            other => Err(NetsError::InvalidConfig(format!(
+                "sampling `{other}`: expected `posed` or `rest`"
+            ))),
+        }
+    }
+}
+
 /// The fixed length scales the extractor's neighbour offsets are divided by, one per
 /// neighbourhood of [`crate::ExtractorPlan`] (unit-cube lengths, positive).
 ///
@@ -248,6 +263,40 @@ pub struct NetsConfig {
     pub applier: ApplierConfig,
 }
 
+/// The configurations a user names: `small` ([`NetsConfig::small_rest`], the project's CPU
+/// default), `small-posed` ([`NetsConfig::small`]), `small-authors`
+/// ([`NetsConfig::small_authors`]), `paper` or `default` (the authors' sizes), or the path of a
+/// NetsConfig JSON file (as a model folder's `nets.json` holds it).
+impl std::str::FromStr for NetsConfig {
+    type Err = NetsError;
+
+    fn from_str(name: &str) -> Result<Self> {
+        Ok(match name {
+            "small" => Self::small_rest(),
+            "small-posed" => Self::small(),
+            "small-authors" => Self::small_authors(),
+            "paper" | "default" => Self::default(),
+            file => {
+                let path = std::path::Path::new(file);
+                let text = std::fs::read_to_string(path).map_err(|source| NetsError::Io {
+                    path: path.to_path_buf(),
+                    source: std::io::Error::new(
+                        source.kind(),
+                        format!(
+                            "{source}; a configuration is `small`, `small-posed`, \
+                             `small-authors`, `paper` or a NetsConfig JSON file"
+                        ),
+                    ),
+                })?;
+                serde_json::from_str(&text).map_err(|source| NetsError::Json {
+                    path: path.to_path_buf(),
+                    source,
+                })?
+            }
+        })
+    }
+}
+
 impl NetsConfig {
     /// A configuration that trains on a 2-core CPU in minutes: K = 48 keypoints of D = 64,
     /// widths 32/64, 192 mid-level points, one full-attention block, head 64 × 3, input
@@ -371,5 +420,54 @@ impl NetsConfig {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn configurations_and_sampling_frames_parse_from_their_names_and_files() {
+        assert_eq!(
+            "small".parse::<NetsConfig>().unwrap(),
+            NetsConfig::small_rest()
+        );
+        assert_eq!(
+            "small-posed".parse::<NetsConfig>().unwrap(),
+            NetsConfig::small()
+        );
+        assert_eq!(
+            "paper".parse::<NetsConfig>().unwrap(),
+            NetsConfig::default()
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("nets.json");
+        let mut custom = NetsConfig::small();
+        custom.extractor.keypoints = 64;
+        std::fs::write(&file, serde_json::to_string(&custom).unwrap()).unwrap();
+        assert_eq!(
+            file.to_str().unwrap().parse::<NetsConfig>().unwrap(),
+            custom
+        );
+
+        let missing = "tiny".parse::<NetsConfig>().unwrap_err().to_string();
+        assert!(
+            missing.contains("tiny") && missing.contains("small-posed"),
+            "{missing}"
+        );
+        std::fs::write(&file, "{").unwrap();
+        let broken = file.to_str().unwrap().parse::<NetsConfig>().unwrap_err();
+        assert!(matches!(broken, NetsError::Json { .. }), "{broken:?}");
+
+        assert_eq!(
+            "rest".parse::<SamplingFrame>().unwrap(),
+            SamplingFrame::Rest
+        );
+        assert_eq!(
+            "posed".parse::<SamplingFrame>().unwrap(),
+            SamplingFrame::Posed
+        );
+        assert!("upright".parse::<SamplingFrame>().is_err());
     }
 }
