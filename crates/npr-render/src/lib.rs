@@ -13,6 +13,29 @@
 //!
 //! Images are `H by W` RGBA8, row-major from the top-left ([`Image`]); meshes are
 //! `npr_geom::TriMesh` (`V  #V by 3`, `F  #F by 3`, counter-clockwise from outside).
+//!
+//! ```
+//! use npr_geom::primitives::torus;
+//! use npr_render::{GridOptions, Panel, View, read_png, render_grid, write_png};
+//!
+//! let mesh = torus(32, 16, 1.0, 0.3, 0.0, 0)?;
+//! // One row of two panels: the torus from the front and from above.
+//! let image = render_grid(
+//!     &[vec![Panel::new(&mesh, View::Front), Panel::new(&mesh, View::Top)]],
+//!     &GridOptions::default(),
+//! )?;
+//! let background = GridOptions::default().render.background;
+//! let drawn = (0..image.height())
+//!     .flat_map(|y| (0..image.width()).map(move |x| (x, y)))
+//!     .filter(|&(x, y)| image.pixel(x, y) != background)
+//!     .count();
+//! assert!(drawn > image.width() * image.height() / 10);
+//! // The PNG round trip is lossless.
+//! let dir = tempfile::tempdir()?;
+//! write_png(dir.path().join("torus.png"), &image)?;
+//! assert_eq!(read_png(dir.path().join("torus.png"))?, image);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod camera;
 mod error;
