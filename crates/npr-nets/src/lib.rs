@@ -24,6 +24,30 @@
 //!   [`write_dir_atomically`] for checkpoint folders, shared by the trainer (npr-pipeline) and the
 //!   per-identity refinement (npr-refine); [`FolderLock`], one run per output folder.
 //!
+//! ```
+//! use candle_core::Device;
+//! use npr_geom::ops::{FaceGradients, face_centroids};
+//! use npr_geom::primitives::torus;
+//! use npr_nets::{NetsConfig, PoseNets, Tokens};
+//!
+//! // A template and a pose of it (here the template itself), as face tokens.
+//! let template = torus(24, 12, 1.0, 0.3, 0.05, 1)?;
+//! let tokens = Tokens::faces(&FaceGradients::new(&template)?, &template)?;
+//! let nets = PoseNets::new(NetsConfig::small(), 0, &Device::Cpu)?;
+//! // g: K = 48 keypoints of D = 64 features.
+//! let latent = nets.extractor().extract(&tokens, 0)?;
+//! assert_eq!(latent.keypoints().dims(), &[48, 3]);
+//! assert_eq!(latent.features().dims(), &[48, 64]);
+//! // h at initialization: the identity Jacobian on every face of any target.
+//! let target = torus(20, 10, 1.0, 0.4, 0.0, 2)?;
+//! let jacobians = nets.applier().infer(&latent, &face_centroids(&target))?;
+//! assert_eq!(jacobians.dims(), &[target.face_count(), 3, 3]);
+//! let eye = candle_core::Tensor::eye(3, candle_core::DType::F32, &Device::Cpu)?;
+//! let off = jacobians.broadcast_sub(&eye)?.abs()?.max_all()?.to_scalar::<f32>()?;
+//! assert!(off < 1e-6, "{off}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! Positional inputs (`p_i − p_j`, `q − z_j`) are divided by fixed length scales of the model
 //! ([`ExtractorScales`], [`ApplierConfig::length_scale`]), measured once on the source template
 //! at rest ([`NetsConfig::with_length_scales_of`]) so the positional MLPs see O(1) offsets at
