@@ -28,6 +28,24 @@
 //! batch 16 with a cosine learning-rate decay from the paper's 1e-3 ([`TrainOptions::small`]).
 //!
 //! Networks run in f32; the schedule's coefficients are computed in f64.
+//!
+//! ```
+//! use npr_diffusion::{NoiseSchedule, ScheduleConfig};
+//!
+//! // The paper's schedule: T = 1000, β linear from 1e-4 to 5e-2.
+//! let schedule = NoiseSchedule::new(ScheduleConfig::default())?;
+//! let t = 500;
+//! // ᾱ_t is the product of (1 − β_s) up to t, and the forward process keeps unit variance.
+//! let product: f64 = (0..=t).map(|s| 1.0 - schedule.beta(s)).product();
+//! assert!((schedule.alpha_bar(t) - product).abs() < 1e-12 * product.max(1e-300));
+//! let (a, b) = schedule.forward_coefficients(t);
+//! assert!((a * a + b * b - 1.0).abs() < 1e-12);
+//! // Recovering x_0 from x_t = a x_0 + b ε and the true ε is exact.
+//! let (x0, eps) = (0.7, -1.3);
+//! let (cx, ce) = schedule.clean_estimate(t);
+//! assert!((cx * (a * x0 + b * eps) + ce * eps - x0).abs() < 1e-9);
+//! # Ok::<(), npr_diffusion::DiffusionError>(())
+//! ```
 
 mod block;
 mod config;
