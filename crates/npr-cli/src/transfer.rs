@@ -287,26 +287,28 @@ fn load_sources(path: &Path, args: &TransferArgs) -> Result<Vec<Sequence>> {
         ),
         InputKind::Mesh(_) => match open_mesh_file(path)? {
             MeshFile::Obj(mesh) => one_sequence(vec![mesh]),
-            MeshFile::Gltf(asset) if asset.clips().is_empty() => {
-                one_sequence(vec![asset.rest_mesh()?])
-            }
-            MeshFile::Gltf(asset) => asset
-                .clips()
-                .iter()
-                .map(|clip| {
-                    let frames = asset.sample_clip(clip.index, args.frames_per_clip)?;
-                    let frame_rate = if clip.duration > 0.0 && frames.len() > 1 {
-                        (frames.len() - 1) as f64 / clip.duration
-                    } else {
-                        args.fps
-                    };
-                    Ok(Sequence {
-                        name: format!("{stem}-{}", sanitize(&clip.name)),
-                        frames,
-                        frame_rate,
+            MeshFile::Gltf(asset) => {
+                let clips = asset.clips();
+                if clips.is_empty() {
+                    return one_sequence(vec![asset.rest_mesh()?]);
+                }
+                clips
+                    .iter()
+                    .map(|clip| {
+                        let frames = asset.sample_clip(clip.index, args.frames_per_clip)?;
+                        let frame_rate = if clip.duration > 0.0 && frames.len() > 1 {
+                            (frames.len() - 1) as f64 / clip.duration
+                        } else {
+                            args.fps
+                        };
+                        Ok(Sequence {
+                            name: format!("{stem}-{}", sanitize(&clip.name)),
+                            frames,
+                            frame_rate,
+                        })
                     })
-                })
-                .collect(),
+                    .collect()
+            }
         },
     }
 }

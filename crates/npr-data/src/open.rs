@@ -1,13 +1,17 @@
 //! One door for the pose inputs a user names: a folder of OBJ poses, a pose cache or a mesh file.
-//! [`InputKind::of`] is the one place that tells them apart (by form and file name); mesh files
-//! go on through npr-io's [`open_mesh_file`].
+//! [`InputKind::of`] is the one place that tells them apart (by form and file name), on top of
+//! npr-io's [`MeshKind::of`] for mesh files.
 
 use std::path::Path;
 
 use npr_geom::{GeomError, TriMesh};
-use npr_io::{MeshFile, MeshKind, open_mesh_file};
+use npr_io::MeshKind;
+use npr_io::gltf::GltfAsset;
 
 use crate::{DataError, PoseSet, Result};
+
+/// The file-name endings of pose caches (any case) and whether each is gzip-compressed.
+const CACHE_SUFFIXES: [(&str, bool); 2] = [(".poseset.gz", true), (".poseset", false)];
 
 /// What a path names, by its form: a folder, a pose cache, or a mesh file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,10 +42,11 @@ impl InputKind {
             return Ok(Self::ObjFolder);
         }
         let lower = path.to_string_lossy().to_ascii_lowercase();
-        let kind = if lower.ends_with(".poseset.gz") {
-            Self::PoseCache { gzip: true }
-        } else if lower.ends_with(".poseset") {
-            Self::PoseCache { gzip: false }
+        let cache = CACHE_SUFFIXES
+            .iter()
+            .find(|(suffix, _)| lower.ends_with(suffix));
+        let kind = if let Some(&(_, gzip)) = cache {
+            Self::PoseCache { gzip }
         } else if let Some(mesh) = MeshKind::of(path) {
             Self::Mesh(mesh)
         } else {
@@ -95,25 +100,29 @@ pub fn open_poses(path: &Path, options: &PoseFileOptions) -> Result<PoseSet> {
         InputKind::ObjFolder => PoseSet::from_obj_folder(name, path, &options.obj_template),
         InputKind::PoseCache { gzip: true } => PoseSet::read_cache_gz(path),
         InputKind::PoseCache { gzip: false } => PoseSet::read_cache(path),
-        InputKind::Mesh(_) => match open_mesh_file(path)? {
-            MeshFile::Gltf(asset) if asset.clips().is_empty() => Err(DataError::InvalidArgument {
-                name: "poses",
-                message: format!(
-                    "{} has no animation clip; give a glTF with animations, a folder of OBJ \
-                     poses, or a .poseset file",
-                    path.display()
-                ),
-            }),
-            MeshFile::Gltf(asset) => PoseSet::from_gltf(name, &asset, options.frames_per_clip),
-            MeshFile::Obj(_) => Err(DataError::InvalidArgument {
-                name: "poses",
-                message: format!(
-                    "{} is one mesh, not a pose set; give a folder of OBJ poses with its \
-                     template, a glTF with animations, or a .poseset file",
-                    path.display()
-                ),
-            }),
-        },
+        // Refused by its name: an OBJ holds one mesh, whatever its content.
+        InputKind::Mesh(MeshKind::Obj) => Err(DataError::InvalidArgument {
+            name: "poses",
+            message: format!(
+                "{} is one mesh, not a pose set; give a folder of OBJ poses with its \
+                 template, a glTF with animations, or a .poseset file",
+                path.display()
+            ),
+        }),
+        InputKind::Mesh(MeshKind::Gltf) => {
+            let asset = GltfAsset::open(path)?;
+            if asset.clips().is_empty() {
+                return Err(DataError::InvalidArgument {
+                    name: "poses",
+                    message: format!(
+                        "{} has no animation clip; give a glTF with animations, a folder of OBJ \
+                         poses, or a .poseset file",
+                        path.display()
+                    ),
+                });
+            }
+            PoseSet::from_gltf(name, &asset, options.frames_per_clip)
+        }
     }
 }
 
@@ -148,10 +157,10 @@ pub fn input_stem(path: &Path) -> String {
         return "poses".into();
     };
     let lower = name.to_ascii_lowercase();
-    let cut = [".poseset.gz", ".poseset"]
+    let cut = CACHE_SUFFIXES
         .iter()
-        .find(|ext| lower.ends_with(*ext))
-        .map(|ext| name.len() - ext.len());
+        .find(|(suffix, _)| lower.ends_with(suffix))
+        .map(|(suffix, _)| name.len() - suffix.len());
     match cut {
         Some(cut) => name[..cut].to_owned(),
         None if path.is_dir() => name,

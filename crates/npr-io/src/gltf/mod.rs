@@ -182,7 +182,7 @@ impl GltfAsset {
             ));
         }
         let bones = rig.bone_count();
-        let unwelded_weights = SkinWeights::from_rows(bones, geometry.rows.clone())?;
+        let unwelded_weights = SkinWeights::from_rows(bones, geometry.rows)?;
         let rest_transforms = rig.bone_transforms(&rig.world(&rig.nodes));
         let unwelded =
             linear_blend_skinning(&geometry.locals, &unwelded_weights, &rest_transforms)?;
@@ -206,7 +206,7 @@ impl GltfAsset {
                 bones,
                 representatives
                     .iter()
-                    .map(|&i| geometry.rows[i].clone())
+                    .map(|&i| unwelded_weights.row(i).to_vec())
                     .collect(),
             )?,
             rest,
