@@ -187,12 +187,15 @@ pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
             args.steps
         );
         let mut trainer = Trainer::new(&data, options, &dir, args.run.fresh, &Device::Cpu)?;
-        let summary = trainer.run(&RunOptions {
-            eval_every: 50,
-            checkpoint_every: 50,
-            progress: !args.run.quiet,
-            verbose: true,
-        })?;
+        let bar = npr_cli::train::TrainBar::new(&trainer, !args.run.quiet, true);
+        let summary = trainer.run(
+            &RunOptions {
+                eval_every: 50,
+                checkpoint_every: 50,
+            },
+            |event| bar.update(event),
+        )?;
+        bar.finish();
         let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
         let t = Instant::now();
         let set = EvalSet::new(

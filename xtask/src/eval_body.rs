@@ -9,6 +9,7 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_data::PoseSet;
+use npr_data::anny::benchmark::BenchmarkManifest;
 use npr_eval::{ErrorSummary, FlipSummary};
 use npr_nets::SamplingFrame;
 use npr_pipeline::{
@@ -16,7 +17,7 @@ use npr_pipeline::{
 };
 use npr_refine::{FitOptions, Refinement};
 use npr_render::View;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::refine::fit_or_reuse;
 use crate::workspace_root;
@@ -88,21 +89,6 @@ impl EvalRunArgs {
     }
 }
 
-#[derive(Deserialize)]
-struct BenchmarkIndex {
-    train: String,
-    test_source: String,
-    test_identities: Vec<IdentityEntry>,
-    vertices: usize,
-    faces: usize,
-}
-
-#[derive(Deserialize)]
-struct IdentityEntry {
-    file: String,
-    spread: f64,
-}
-
 /// One identity's errors and inverted faces, per method.
 #[derive(Serialize)]
 struct IdentityRow {
@@ -138,16 +124,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
         .benchmark
         .clone()
         .unwrap_or_else(|| root.join("target/body-benchmark-reduced"));
-    let index_path = bench.join("benchmark.json");
-    if !index_path.is_file() {
-        bail!(
-            "{}: no body benchmark there; make it with `cargo xtask fetch-data && cargo xtask \
-             make-body-benchmark --reduced` (about 375 MB)",
-            bench.display()
-        );
-    }
-    let index: BenchmarkIndex = serde_json::from_str(&std::fs::read_to_string(&index_path)?)
-        .with_context(|| format!("{}: not a benchmark index", index_path.display()))?;
+    let index = BenchmarkManifest::read(&bench)?;
     let out = args
         .run
         .out
@@ -220,12 +197,15 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
             dir.display()
         );
         let mut trainer = Trainer::new(&data, options, &dir, args.run.fresh, &Device::Cpu)?;
-        let summary = trainer.run(&RunOptions {
-            eval_every: 250,
-            checkpoint_every: 100,
-            progress: !args.run.quiet,
-            verbose: true,
-        })?;
+        let bar = npr_cli::train::TrainBar::new(&trainer, !args.run.quiet, true);
+        let summary = trainer.run(
+            &RunOptions {
+                eval_every: 250,
+                checkpoint_every: 100,
+            },
+            |event| bar.update(event),
+        )?;
+        bar.finish();
         train_seconds[k] = summary.train_seconds;
         let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
         let t = Instant::now();

@@ -567,12 +567,15 @@ fn train_source(
         args.steps
     );
     let mut trainer = Trainer::new(&data, options, &dir, args.fresh, &Device::Cpu)?;
-    let summary = trainer.run(&RunOptions {
-        eval_every: 100,
-        checkpoint_every: 100,
-        progress: !args.quiet,
-        verbose: false,
-    })?;
+    let bar = npr_cli::train::TrainBar::new(&trainer, !args.quiet, false);
+    let summary = trainer.run(
+        &RunOptions {
+            eval_every: 100,
+            checkpoint_every: 100,
+        },
+        |event| bar.update(event),
+    )?;
+    bar.finish();
     Ok(PoseModel::load(&summary.model_dir, &Device::Cpu)?)
 }
 

@@ -8,9 +8,12 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{PoseFileOptions, open_poses};
 use npr_nets::{NetsConfig, SamplingFrame};
-use npr_pipeline::{EvalPoses, RunOptions, TrainData, TrainOptions, Trainer, Variant, describe};
+use npr_pipeline::{
+    EvalPoses, RunOptions, TrainData, TrainOptions, TrainProgress, Trainer, Variant, describe,
+};
 
 /// Options of `npr train` and `cargo xtask train-identity`.
 #[derive(Args, Debug, Clone)]
@@ -89,7 +92,10 @@ pub struct TrainArgs {
 
 /// The network configuration named by `--config`, `--variant` and `--sampling`.
 pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
-    let mut config = args.variant.configure(args.config.parse::<NetsConfig>()?);
+    let mut config = args
+        .config
+        .parse::<NetsConfig>()?
+        .with_variant(args.variant);
     if let Some(sampling) = args.sampling {
         config.extractor.sampling = sampling;
     }
@@ -197,10 +203,10 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
     let run = RunOptions {
         eval_every: args.eval_every,
         checkpoint_every: args.checkpoint_every,
-        progress: !args.quiet,
-        verbose: true,
     };
-    let summary = trainer.run(&run)?;
+    let bar = TrainBar::new(&trainer, !args.quiet, true);
+    let summary = trainer.run(&run, |event| bar.update(event))?;
+    bar.finish();
     println!(
         "done: {} steps ({} this run) in {:.0} s of training, {:.0} s in all",
         summary.steps,
@@ -257,5 +263,59 @@ fn report_eval(line: &npr_pipeline::LogLine) {
                 t.flips.total.inverted_fraction() * 1e2
             );
         }
+    }
+}
+
+/// The progress of a [`Trainer`] run on stderr: an indicatif bar (steps, rate, ETA, the last
+/// loss), with each evaluation's [`describe`] line printed above it.
+#[derive(Debug)]
+pub struct TrainBar {
+    bar: ProgressBar,
+    lines: bool,
+}
+
+impl TrainBar {
+    /// A bar at the trainer's current step; `bar: false` hides it (evaluation lines are then
+    /// printed plainly), `lines: false` prints no evaluation lines.
+    pub fn new(trainer: &Trainer, bar: bool, lines: bool) -> Self {
+        let bar = if bar {
+            ProgressBar::new(trainer.options().steps)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} steps ({per_sec}, eta {eta}) {msg}",
+            )
+            .expect("valid template"),
+        );
+        bar.set_position(trainer.step());
+        bar.reset_eta();
+        Self { bar, lines }
+    }
+
+    /// Shows `event`: the callback of [`Trainer::run`].
+    pub fn update(&self, event: TrainProgress<'_>) {
+        match event {
+            TrainProgress::Step { step, loss, .. } => {
+                self.bar.set_position(step);
+                self.bar.set_message(format!("loss {loss:.3e}"));
+            }
+            TrainProgress::Evaluating { .. } => self.bar.set_message("evaluating"),
+            TrainProgress::Logged(line) if self.lines => {
+                // A hidden bar swallows println.
+                if self.bar.is_hidden() {
+                    eprintln!("{}", describe(line));
+                } else {
+                    self.bar.println(describe(line));
+                }
+            }
+            TrainProgress::Logged(_) => {}
+        }
+    }
+
+    /// Clears the bar.
+    pub fn finish(self) {
+        self.bar.finish_and_clear();
     }
 }

@@ -15,7 +15,7 @@ fn assets() -> PathBuf {
 fn model_dir(root: &Path) -> PathBuf {
     let body = npr_data::embedded::default_body().unwrap();
     let nets = PoseNets::new(
-        Variant::Jacobian.configure(NetsConfig::small()),
+        NetsConfig::small().with_variant(Variant::Jacobian),
         1,
         &Device::Cpu,
     )

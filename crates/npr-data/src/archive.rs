@@ -2,8 +2,9 @@
 //! program on the `PATH` is needed).
 //!
 //! Archives are never unpacked in place. Each archive goes to `<cache>/<stem>/`, unpacked first
-//! into a temporary sibling and renamed when complete, so a concurrent or interrupted run never
-//! leaves a half-unpacked folder behind that later looks complete.
+//! into a temporary sibling and renamed when complete ([`npr_fs::write_dir_atomically`]), so an
+//! interrupted run never leaves a half-unpacked folder behind that later looks complete; a
+//! [`npr_fs::FolderLock`] makes a concurrent run wait for the first and reuse its folder.
 
 use std::fs::File;
 use std::io::BufReader;
@@ -21,17 +22,12 @@ use crate::{DataError, Result};
 pub fn unpack_tar_xz(archive: &Path, cache: &Path) -> Result<PathBuf> {
     let stem = stem_of(archive, ".tar.xz")?;
     let dest = cache.join(&stem);
-    if dest.is_dir() {
-        return Ok(dest);
-    }
-    let tmp = fresh_temp(cache, &stem)?;
-    let file = File::open(archive).map_err(DataError::io(archive))?;
-    let mut tar = tar::Archive::new(XzDecoder::new(BufReader::new(file)));
-    if let Err(e) = tar.unpack(&tmp) {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(corrupt(archive, &e));
-    }
-    finish(&tmp, &dest)
+    unpack_once(&dest, |tmp| {
+        let file = File::open(archive).map_err(DataError::io(archive))?;
+        let mut tar = tar::Archive::new(XzDecoder::new(BufReader::new(file)));
+        tar.unpack(tmp).map_err(|e| corrupt(archive, &e))
+    })?;
+    Ok(dest)
 }
 
 /// Decompresses `archive` (a single-file `.xz`) into `<cache>/<stem>/<stem>` unless it exists;
@@ -39,20 +35,28 @@ pub fn unpack_tar_xz(archive: &Path, cache: &Path) -> Result<PathBuf> {
 pub fn unpack_xz(archive: &Path, cache: &Path) -> Result<PathBuf> {
     let stem = stem_of(archive, ".xz")?;
     let dest = cache.join(&stem);
-    let file = dest.join(&stem);
-    if file.is_file() {
-        return Ok(file);
+    unpack_once(&dest, |tmp| {
+        let out_path = tmp.join(&stem);
+        let mut out = File::create(&out_path).map_err(DataError::io(&out_path))?;
+        let input = File::open(archive).map_err(DataError::io(archive))?;
+        std::io::copy(&mut XzDecoder::new(BufReader::new(input)), &mut out)
+            .map_err(|e| corrupt(archive, &e))?;
+        Ok(())
+    })?;
+    Ok(dest.join(&stem))
+}
+
+/// Fills `dest` with `unpack` as one atomic folder write unless it is already there; a second
+/// process arriving meanwhile waits for the first and reuses its folder.
+fn unpack_once(dest: &Path, unpack: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    if dest.is_dir() {
+        return Ok(());
     }
-    let tmp = fresh_temp(cache, &stem)?;
-    let out_path = tmp.join(&stem);
-    let mut out = File::create(&out_path).map_err(DataError::io(&out_path))?;
-    let input = File::open(archive).map_err(DataError::io(archive))?;
-    if let Err(e) = std::io::copy(&mut XzDecoder::new(BufReader::new(input)), &mut out) {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(corrupt(archive, &e));
+    let _lock = npr_fs::FolderLock::wait(dest)?;
+    if dest.is_dir() {
+        return Ok(());
     }
-    finish(&tmp, &dest)?;
-    Ok(file)
+    npr_fs::write_dir_atomically(dest, unpack)
 }
 
 fn corrupt(archive: &Path, e: &std::io::Error) -> DataError {
@@ -78,34 +82,6 @@ fn stem_of(archive: &Path, suffix: &str) -> Result<String> {
             name: "archive",
             message: format!("{} does not end in {suffix}", archive.display()),
         })
-}
-
-fn fresh_temp(cache: &Path, stem: &str) -> Result<PathBuf> {
-    let tmp = cache.join(format!(".{stem}.unpacking-{}", std::process::id()));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(DataError::io(&tmp))?;
-    }
-    std::fs::create_dir_all(&tmp).map_err(DataError::io(&tmp))?;
-    Ok(tmp)
-}
-
-/// Renames the finished temporary folder to `dest`; if another process finished first, keeps
-/// its copy.
-fn finish(tmp: &Path, dest: &Path) -> Result<PathBuf> {
-    match std::fs::rename(tmp, dest) {
-        Ok(()) => Ok(dest.to_path_buf()),
-        Err(_) if dest.is_dir() => {
-            let _ = std::fs::remove_dir_all(tmp);
-            Ok(dest.to_path_buf())
-        }
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(tmp);
-            Err(DataError::Io {
-                path: dest.to_path_buf(),
-                source: e,
-            })
-        }
-    }
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@
 //! destination when complete, so a reader never sees a half-written cache.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use npr_geom::{DVec3, TriMesh, UnitCubeTransform};
 
@@ -39,19 +39,17 @@ pub(crate) const HEADER_LEN: usize = 80;
 const CHECKSUM_LEN: usize = 4;
 
 impl PoseSet {
-    /// Writes the set to `path` atomically (temporary file + rename), creating parent folders.
+    /// Writes the set to `path` atomically ([`npr_fs::write_file_atomically`]), creating parent
+    /// folders.
     pub fn write_cache(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
-        }
-        let tmp = temp_path(path);
-        let result = write_to(&tmp, self)
-            .and_then(|()| std::fs::rename(&tmp, path).map_err(DataError::io(path.to_path_buf())));
-        if result.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        result
+        npr_fs::write_file_atomically(path.as_ref(), |tmp| {
+            let file = std::fs::File::create(tmp).map_err(DataError::io(tmp))?;
+            let out = encode(std::io::BufWriter::with_capacity(1 << 20, file), self)
+                .map_err(DataError::io(tmp))?;
+            out.into_inner()
+                .map_err(|e| DataError::io(tmp)(e.into_error()))?;
+            Ok(())
+        })
     }
 
     /// Reads a cache written by [`write_cache`](Self::write_cache).
@@ -81,12 +79,6 @@ impl PoseSet {
     }
 }
 
-fn temp_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".tmp{}", std::process::id()));
-    path.with_file_name(name)
-}
-
 /// Everything before the checksum, streamed through a CRC.
 struct Sink<W: Write> {
     out: W,
@@ -100,11 +92,11 @@ impl<W: Write> Sink<W> {
     }
 }
 
-fn write_to(path: &Path, set: &PoseSet) -> Result<()> {
-    let io = DataError::io(path);
-    let file = std::fs::File::create(path).map_err(DataError::io(path))?;
+/// Writes `set` in the cache format to `out`, checksum last; returns `out` (for the caller to
+/// flush or finish).
+pub(crate) fn encode<W: Write>(out: W, set: &PoseSet) -> std::io::Result<W> {
     let mut sink = Sink {
-        out: std::io::BufWriter::with_capacity(1 << 20, file),
+        out,
         crc: crc32fast::Hasher::new(),
     };
     let mut names = Vec::new();
@@ -132,20 +124,16 @@ fn write_to(path: &Path, set: &PoseSet) -> Result<()> {
         header.extend_from_slice(&x.to_le_bytes());
     }
     debug_assert_eq!(header.len(), HEADER_LEN);
-    let result = (|| {
-        sink.put(&header)?;
-        sink.put(&names)?;
-        put_pod(&mut sink, set.template().faces())?;
-        put_pod(&mut sink, set.template().positions())?;
-        for pose in set.poses() {
-            put_pod(&mut sink, pose.positions())?;
-        }
-        let crc = sink.crc.clone().finalize();
-        sink.out.write_all(&crc.to_le_bytes())?;
-        let file = sink.out.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()
-    })();
-    result.map_err(io)
+    sink.put(&header)?;
+    sink.put(&names)?;
+    put_pod(&mut sink, set.template().faces())?;
+    put_pod(&mut sink, set.template().positions())?;
+    for pose in set.poses() {
+        put_pod(&mut sink, pose.positions())?;
+    }
+    let crc = sink.crc.clone().finalize();
+    sink.out.write_all(&crc.to_le_bytes())?;
+    Ok(sink.out)
 }
 
 /// Writes plain-old-data as little-endian bytes.

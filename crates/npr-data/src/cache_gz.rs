@@ -2,7 +2,7 @@
 //! stream, for committed assets. The same errors as the plain cache, plus
 //! [`DataError::Io`] for a stream that is not gzip.
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::Path;
 
 use flate2::Compression;
@@ -12,22 +12,19 @@ use flate2::write::GzEncoder;
 use crate::{DataError, PoseSet, Result};
 
 impl PoseSet {
-    /// Writes the set as a gzip-compressed cache (best compression), atomically.
+    /// Writes the set as a gzip-compressed cache (best compression), atomically
+    /// ([`npr_fs::write_file_atomically`]), creating parent folders.
     pub fn write_cache_gz(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        let mut plain = path.as_os_str().to_os_string();
-        plain.push(format!(".plain{}", std::process::id()));
-        let plain = std::path::PathBuf::from(plain);
-        self.write_cache(&plain)?;
-        let bytes = std::fs::read(&plain).map_err(DataError::io(&plain));
-        let _ = std::fs::remove_file(&plain);
-        let mut enc = GzEncoder::new(Vec::new(), Compression::best());
-        enc.write_all(&bytes?).map_err(DataError::io(path))?;
-        let gz = enc.finish().map_err(DataError::io(path))?;
-        let mut tmp = path.as_os_str().to_os_string();
-        tmp.push(format!(".tmp{}", std::process::id()));
-        std::fs::write(&tmp, gz).map_err(DataError::io(&tmp))?;
-        std::fs::rename(&tmp, path).map_err(DataError::io(path))
+        npr_fs::write_file_atomically(path.as_ref(), |tmp| {
+            let file = std::fs::File::create(tmp).map_err(DataError::io(tmp))?;
+            let gz = GzEncoder::new(std::io::BufWriter::new(file), Compression::best());
+            let out = crate::cache::encode(gz, self)
+                .and_then(GzEncoder::finish)
+                .map_err(DataError::io(tmp))?;
+            out.into_inner()
+                .map_err(|e| DataError::io(tmp)(e.into_error()))?;
+            Ok(())
+        })
     }
 
     /// Reads a cache written by [`write_cache_gz`](Self::write_cache_gz).

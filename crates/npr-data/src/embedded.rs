@@ -186,7 +186,7 @@ pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFi
                 "file": format!("{}.poseset.gz", test_stem(i)),
                 "ood_file": format!("{}.poseset.gz", ood_stem(i)),
                 "benchmark_index": i,
-                "params": crate::anny::benchmark::params_json(&identities[i]),
+                "params": identities[i],
             })
         })
         .collect();

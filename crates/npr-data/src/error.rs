@@ -19,6 +19,10 @@ pub enum DataError {
     #[error(transparent)]
     Geom(#[from] GeomError),
 
+    /// An atomic write or a folder lock failed (npr-fs).
+    #[error(transparent)]
+    Fs(#[from] npr_fs::FsError),
+
     /// A file or folder could not be read, written or listed.
     #[error("{}: {source}", path.display())]
     Io {

@@ -4,7 +4,9 @@
 use std::sync::OnceLock;
 
 use npr_data::PoseSet;
-use npr_data::anny::benchmark::{BenchmarkConfig, Resolution, file_path, make_benchmark};
+use npr_data::anny::benchmark::{
+    BenchmarkConfig, BenchmarkManifest, Resolution, file_path, make_benchmark,
+};
 use npr_data::anny::{
     BODY_VERTICES, MacroParams, PoseSampler, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE,
     mean_distance, read_topology_file,
@@ -126,12 +128,33 @@ fn small_benchmark_is_seeded_and_complete() {
         let b = std::fs::read(file_path(again.path(), f)).unwrap();
         assert!(a == b, "{f} differs between runs");
     }
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("benchmark.json")).unwrap())
-            .unwrap();
-    assert_eq!(json["test_identities"].as_array().unwrap().len(), 2);
-    assert_eq!(json["ood_poses"], 2);
-    assert_eq!(json["ood_source"], "ood-source.poseset");
-    assert_eq!(json["test_identities"][1]["ood_file"], "ood-01.poseset");
-    assert_eq!(json["seeds"]["ood"], config.ood_seed);
+    let manifest = BenchmarkManifest::read(dir.path()).unwrap();
+    assert_eq!(manifest.test_identities.len(), 2);
+    assert_eq!(manifest.ood_poses, 2);
+    assert_eq!(manifest.ood_source, "ood-source.poseset");
+    assert_eq!(manifest.test_identities[1].ood_file, "ood-01.poseset");
+    assert_eq!(manifest.seeds.ood, config.ood_seed);
+    // Every name in the manifest is a set of the folder, of the manifest's sizes.
+    let names = [&manifest.train, &manifest.test_source, &manifest.ood_source]
+        .into_iter()
+        .chain(
+            manifest
+                .test_identities
+                .iter()
+                .flat_map(|t| [&t.file, &t.ood_file]),
+        );
+    for name in names {
+        let set = npr_data::PoseSet::read_cache(dir.path().join(name)).unwrap();
+        assert_eq!(
+            (set.vertex_count(), set.face_count()),
+            (manifest.vertices, manifest.faces),
+            "{name}"
+        );
+    }
+    // What the evaluation reads is what the generator wrote.
+    assert_eq!(BenchmarkManifest::read(again.path()).unwrap(), manifest);
+    let missing = BenchmarkManifest::read(&dir.path().join("nowhere"))
+        .unwrap_err()
+        .to_string();
+    assert!(missing.contains("make-body-benchmark"), "{missing}");
 }

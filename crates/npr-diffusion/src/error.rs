@@ -15,6 +15,9 @@ pub enum DiffusionError {
     /// The pose networks failed (completing a sampled latent with its global code).
     #[error(transparent)]
     Nets(#[from] npr_nets::NetsError),
+    /// An atomic write or a folder lock failed (npr-fs).
+    #[error(transparent)]
+    Fs(#[from] npr_fs::FsError),
     /// A tensor operation failed.
     #[error("tensor operation failed: {0}")]
     Candle(#[from] candle_core::Error),

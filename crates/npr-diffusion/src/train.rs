@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::Tensor;
-use npr_nets::{Adam, PoseLatent, recover_dir, write_dir_atomically};
+use npr_fs::{recover_dir, write_dir_atomically};
+use npr_nets::{Adam, PoseLatent};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};

@@ -90,7 +90,12 @@ fn extractor() -> PoseExtractor {
     let mut config = NetsConfig::small().extractor;
     config.latent_dim = D;
     let varmap = VarMap::new();
-    PoseExtractor::new(config, SeededInit::var_builder(&varmap, 0, &Device::Cpu)).unwrap()
+    PoseExtractor::new(
+        npr_nets::Variant::Jacobian,
+        config,
+        SeededInit::var_builder(&varmap, 0, &Device::Cpu),
+    )
+    .unwrap()
 }
 
 fn rows(t: &Tensor) -> Vec<Vec<f32>> {

@@ -8,7 +8,7 @@ use npr_geom::sampling::KnnIndex;
 use crate::extractor::positions_tensor;
 use crate::layers::{CrossAttention, CrossAttentionInput, Dense, Neighbourhood, relu};
 use crate::memo::LastResult;
-use crate::{ApplierConfig, ApplierOutput, NetsError, PoseLatent, Result};
+use crate::{ApplierConfig, NetsError, PoseLatent, Result, Variant};
 
 /// Queries decoded together by [`PoseApplier::forward`]: at the small configuration's width a
 /// block's largest tensors (`#Q·(k+1) by 64` f32) are about 4 MB. Measured on h of the small
@@ -28,7 +28,7 @@ struct HeadBlock {
 /// The pose applier h.
 ///
 /// Queries are points of the TARGET template at rest (face centroids for
-/// [`ApplierOutput::Jacobians`], vertices for [`ApplierOutput::Vertices`]); each attends to its
+/// [`Variant::Jacobian`], vertices for [`Variant::Vertex`]); each attends to its
 /// k nearest keypoints (by their anchors, [`PoseLatent::anchors`]: the posed keypoints
 /// themselves unless the extractor samples at rest) plus the global token ([`CrossAttention`]), then a residual head
 /// `Linear(width → head) · blocks · ReLU · Linear(head → out)` decodes it, its last layer
@@ -39,6 +39,7 @@ struct HeadBlock {
 /// Checkpoint names: `attn`, `input`, `block{i}.{fc1,fc2,proj}`, `out`.
 #[derive(Clone, Debug)]
 pub struct PoseApplier {
+    variant: Variant,
     config: ApplierConfig,
     device: Device,
     attn: CrossAttention,
@@ -51,14 +52,12 @@ pub struct PoseApplier {
 }
 
 impl PoseApplier {
-    /// Builds the layers; `config` must be valid ([`crate::NetsConfig::validate`]).
-    pub fn new(config: ApplierConfig, vb: VarBuilder) -> Result<Self> {
+    /// Builds the layers of h writing `variant`'s outputs; `config` must be valid
+    /// ([`crate::NetsConfig::validate`]).
+    pub fn new(variant: Variant, config: ApplierConfig, vb: VarBuilder) -> Result<Self> {
         let (a, h) = (config.width, config.head_width);
-        let out_dim = match config.output {
-            ApplierOutput::Jacobians => 9,
-            ApplierOutput::Vertices => 3,
-        };
         Ok(Self {
+            variant,
             config,
             device: vb.device().clone(),
             attn: CrossAttention::new(config.latent_dim, a, vb.pp("attn"))?,
@@ -73,7 +72,7 @@ impl PoseApplier {
                     })
                 })
                 .collect::<candle_core::Result<_>>()?,
-            out: Dense::zeroed(h, out_dim, vb.pp("out"))?,
+            out: Dense::zeroed(h, variant.output_channels(), vb.pp("out"))?,
             nearest: LastResult::default(),
         })
     }
@@ -81,6 +80,11 @@ impl PoseApplier {
     /// The sizes.
     pub fn config(&self) -> &ApplierConfig {
         &self.config
+    }
+
+    /// The variant whose outputs h writes.
+    pub fn variant(&self) -> Variant {
+        self.variant
     }
 
     /// Applies `latent` at `queries  #Q by 3` → `J  #Q by 3 by 3` (row-major, npr-geom's layout)
@@ -160,12 +164,12 @@ impl PoseApplier {
             h = (h + b.fc2.forward(&relu(&inner)?)?)?;
         }
         let out = self.out.forward(&relu(&h)?)?;
-        Ok(match self.config.output {
-            ApplierOutput::Jacobians => {
+        Ok(match self.variant {
+            Variant::Jacobian => {
                 let eye = Tensor::eye(3, out.dtype(), &self.device)?.reshape((1, 9))?;
                 out.broadcast_add(&eye)?.reshape((queries.len(), 3, 3))?
             }
-            ApplierOutput::Vertices => (out + q)?,
+            Variant::Vertex => (out + q)?,
         })
     }
 }

@@ -7,39 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::layers::{NormKind, Pooling};
-use crate::{NetsError, Result};
-
-/// What the pose extractor reads from a posed mesh.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum TokenKind {
-    /// One token per face: posed centroid (position) and the 3×3 Jacobian relative to the
-    /// template, flattened to 9 input channels (the main method, Sec. 3.3).
-    #[default]
-    Faces,
-    /// One token per vertex: its posed position, also the 3 input channels (Sec. 3.2).
-    Vertices,
-}
-
-impl TokenKind {
-    /// Input channels per token.
-    pub fn channels(self) -> usize {
-        match self {
-            TokenKind::Faces => 9,
-            TokenKind::Vertices => 3,
-        }
-    }
-}
-
-/// What the pose applier predicts per query.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum ApplierOutput {
-    /// Queries are target face centroids; the output is each face's 3×3 Jacobian (solve with
-    /// npr-poisson for vertices).
-    #[default]
-    Jacobians,
-    /// Queries are target vertices; the output is each vertex's new position.
-    Vertices,
-}
+use crate::{NetsError, Result, Variant};
 
 /// How the extractor's transitions down aggregate each sampled centre's k nearest points.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -145,8 +113,6 @@ impl ExtractorScales {
 /// Sizes of the pose extractor g.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExtractorConfig {
-    /// Input token kind.
-    pub tokens: TokenKind,
     /// Subsample the input to this many tokens by FPS before the first block (`None`: all).
     pub max_input_tokens: Option<usize>,
     /// Width of the first two levels (the authors' 120).
@@ -193,7 +159,6 @@ pub struct ExtractorConfig {
 impl Default for ExtractorConfig {
     fn default() -> Self {
         Self {
-            tokens: TokenKind::Faces,
             max_input_tokens: None,
             token_width: 120,
             latent_dim: 256,
@@ -218,8 +183,6 @@ impl Default for ExtractorConfig {
 /// Sizes of the pose applier h.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ApplierConfig {
-    /// Jacobians per face or positions per vertex.
-    pub output: ApplierOutput,
     /// Keypoint feature width `D`; must equal the extractor's.
     pub latent_dim: usize,
     /// Cross-attention width (200).
@@ -239,7 +202,6 @@ pub struct ApplierConfig {
 impl Default for ApplierConfig {
     fn default() -> Self {
         Self {
-            output: ApplierOutput::Jacobians,
             latent_dim: 256,
             width: 200,
             k: 7,
@@ -255,8 +217,15 @@ impl Default for ApplierConfig {
 /// [`NetsConfig::default`] and [`NetsConfig::small`] carry raw offsets (every length scale 1);
 /// training measures the scales on the source template first
 /// ([`NetsConfig::with_length_scales_of`]).
+///
+/// Serialized as `{"variant": …, "extractor": …, "applier": …}`; files written before the
+/// variant was one field (with `extractor.tokens` and `applier.output`) still read, and a
+/// file whose two fields name different variants is refused.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NetsConfigFile")]
 pub struct NetsConfig {
+    /// The representation: g's tokens and h's outputs.
+    pub variant: Variant,
     /// The pose extractor g.
     pub extractor: ExtractorConfig,
     /// The pose applier h.
@@ -303,6 +272,7 @@ impl NetsConfig {
     /// subsampled to at most 1500 tokens.
     pub fn small() -> Self {
         Self {
+            variant: Variant::Jacobian,
             extractor: ExtractorConfig {
                 max_input_tokens: Some(1500),
                 token_width: 32,
@@ -355,11 +325,10 @@ impl NetsConfig {
         self
     }
 
-    /// The same sizes for the vertex variant of Sec. 3.2: vertex tokens in, vertex positions
-    /// out.
-    pub fn vertex_variant(mut self) -> Self {
-        self.extractor.tokens = TokenKind::Vertices;
-        self.applier.output = ApplierOutput::Vertices;
+    /// The same sizes for `variant` (the vertex variant of Sec. 3.2 reads vertex tokens and
+    /// writes vertex positions).
+    pub fn with_variant(mut self, variant: Variant) -> Self {
+        self.variant = variant;
         self
     }
 
@@ -423,6 +392,78 @@ impl NetsConfig {
     }
 }
 
+/// What a configuration file holds: [`NetsConfig`], or the layout from before the variant was
+/// one field, when g's token kind and h's output were two (`extractor.tokens`: `Faces` or
+/// `Vertices`, `applier.output`: `Jacobians` or `Vertices`).
+#[derive(Deserialize)]
+struct NetsConfigFile {
+    variant: Option<Variant>,
+    extractor: ExtractorFile,
+    applier: ApplierFile,
+}
+
+#[derive(Deserialize)]
+struct ExtractorFile {
+    #[serde(flatten)]
+    config: ExtractorConfig,
+    tokens: Option<LegacyKind>,
+}
+
+#[derive(Deserialize)]
+struct ApplierFile {
+    #[serde(flatten)]
+    config: ApplierConfig,
+    output: Option<LegacyKind>,
+}
+
+/// The old names: `Faces` and `Jacobians` are the Jacobian variant, `Vertices` the vertex one.
+#[derive(Clone, Copy, Debug, Deserialize)]
+enum LegacyKind {
+    #[serde(alias = "Jacobians")]
+    Faces,
+    Vertices,
+}
+
+impl From<LegacyKind> for Variant {
+    fn from(kind: LegacyKind) -> Self {
+        match kind {
+            LegacyKind::Faces => Variant::Jacobian,
+            LegacyKind::Vertices => Variant::Vertex,
+        }
+    }
+}
+
+impl TryFrom<NetsConfigFile> for NetsConfig {
+    type Error = String;
+
+    fn try_from(file: NetsConfigFile) -> std::result::Result<Self, String> {
+        let named = [
+            ("variant", file.variant),
+            ("extractor.tokens", file.extractor.tokens.map(Variant::from)),
+            ("applier.output", file.applier.output.map(Variant::from)),
+        ];
+        let mut variant = None;
+        for (field, v) in named {
+            match (variant, v) {
+                (_, None) => {}
+                (None, Some(v)) => variant = Some((field, v)),
+                (Some((first, a)), Some(b)) if a != b => {
+                    return Err(format!(
+                        "{first} says the {a} variant but {field} the {b} variant; a network \
+                         pair is one variant: write `\"variant\": \"jacobian\"` or `\"vertex\"`"
+                    ));
+                }
+                (Some(_), Some(_)) => {}
+            }
+        }
+        Ok(NetsConfig {
+            variant: variant.map_or_else(Variant::default, |(_, v)| v),
+            extractor: file.extractor.config,
+            applier: file.applier.config,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -469,5 +510,36 @@ mod tests {
             SamplingFrame::Posed
         );
         assert!("upright".parse::<SamplingFrame>().is_err());
+    }
+
+    #[test]
+    fn files_of_the_two_field_layout_read_and_a_mixed_pair_is_refused() {
+        let current =
+            serde_json::to_value(NetsConfig::small().with_variant(Variant::Vertex)).unwrap();
+        assert_eq!(current["variant"], "vertex");
+        let legacy = |tokens: &str, output: &str| {
+            let mut v = current.clone();
+            v.as_object_mut().unwrap().remove("variant");
+            v["extractor"]["tokens"] = tokens.into();
+            v["applier"]["output"] = output.into();
+            serde_json::from_value::<NetsConfig>(v)
+        };
+        assert_eq!(
+            legacy("Vertices", "Vertices").unwrap(),
+            NetsConfig::small().with_variant(Variant::Vertex)
+        );
+        assert_eq!(legacy("Faces", "Jacobians").unwrap(), NetsConfig::small());
+        let mixed = legacy("Faces", "Vertices").unwrap_err().to_string();
+        assert!(
+            mixed.contains("extractor.tokens") && mixed.contains("applier.output"),
+            "{mixed}"
+        );
+        // A current file that still carries an old field agreeing with it reads too.
+        let mut both = current.clone();
+        both["extractor"]["tokens"] = "Vertices".into();
+        assert_eq!(
+            serde_json::from_value::<NetsConfig>(both).unwrap().variant,
+            Variant::Vertex
+        );
     }
 }

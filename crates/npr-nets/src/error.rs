@@ -93,18 +93,6 @@ pub enum NetsError {
         /// What is wrong with it.
         message: String,
     },
-    /// Another live process holds the lock on an output folder ([`crate::FolderLock`]).
-    #[error(
-        "{}: another run is writing to this folder ({holder}); wait for it to finish or choose \
-         another output folder (a run that was killed releases its lock by itself)",
-        dir.display()
-    )]
-    FolderBusy {
-        /// The folder.
-        dir: PathBuf,
-        /// What the lock file says about its holder (process id and start time).
-        holder: String,
-    },
     /// A checkpoint's configuration file is not valid JSON for this version.
     #[error("{}: not a valid npr-nets checkpoint configuration: {source}", path.display())]
     Json {

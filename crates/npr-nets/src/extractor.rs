@@ -12,7 +12,7 @@ use crate::layers::{
 use crate::memo::LastResult;
 use crate::{
     ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, NetsError, PoseLatent, Result,
-    SamplingFrame, Tokens, TransitionKind,
+    SamplingFrame, Tokens, TransitionKind, Variant,
 };
 
 /// The sampling and neighbourhoods of one input, computed outside autograd with npr-geom.
@@ -265,6 +265,7 @@ fn six_digits(x: f64) -> f64 {
 /// and `full{i}.mlp` (a [`ResidualMlp`] D → 2D → D).
 #[derive(Clone, Debug)]
 pub struct PoseExtractor {
+    variant: Variant,
     config: ExtractorConfig,
     device: Device,
     embed: Dense,
@@ -285,8 +286,9 @@ pub struct PoseExtractor {
 }
 
 impl PoseExtractor {
-    /// Builds the layers; `config` must be valid ([`crate::NetsConfig::validate`]).
-    pub fn new(config: ExtractorConfig, vb: VarBuilder) -> Result<Self> {
+    /// Builds the layers of g reading `variant`'s tokens; `config` must be valid
+    /// ([`crate::NetsConfig::validate`]).
+    pub fn new(variant: Variant, config: ExtractorConfig, vb: VarBuilder) -> Result<Self> {
         let (w0, d, norm) = (config.token_width, config.latent_dim, config.norm);
         let full_cfg = FullAttentionConfig {
             dim: d,
@@ -318,9 +320,10 @@ impl PoseExtractor {
                 .transpose()
         };
         Ok(Self {
+            variant,
             config,
             device: vb.device().clone(),
-            embed: Dense::new(config.tokens.channels(), w0, vb.pp("embed"))?,
+            embed: Dense::new(variant.token_channels(), w0, vb.pp("embed"))?,
             block0: VectorAttention::new(w0, norm, vb.pp("block0"))?,
             down1: Transition::new(w0, &config, vb.pp("down1"))?,
             mlp1: ResidualMlp::new(w0, 2 * w0, norm, vb.pp("mlp1"))?,
@@ -342,6 +345,11 @@ impl PoseExtractor {
     /// The sizes.
     pub fn config(&self) -> &ExtractorConfig {
         &self.config
+    }
+
+    /// The variant whose tokens g reads.
+    pub fn variant(&self) -> Variant {
+        self.variant
     }
 
     /// Samples and finds neighbours for `tokens`, every FPS starting at token `start`, on their
@@ -393,11 +401,11 @@ impl PoseExtractor {
 
     /// Encodes `tokens` sampled by `plan` (made from the same tokens' positions).
     pub fn forward(&self, tokens: &Tokens, plan: &ExtractorPlan) -> Result<PoseLatent> {
-        if tokens.kind() != self.config.tokens {
+        if tokens.variant() != self.variant {
             return Err(NetsError::Tokens(format!(
-                "the extractor reads {:?} tokens, got {:?} tokens",
-                self.config.tokens,
-                tokens.kind()
+                "the extractor reads {} tokens, got {} tokens",
+                self.variant,
+                tokens.variant()
             )));
         }
         if tokens.len() != plan.tokens {
@@ -407,7 +415,7 @@ impl PoseExtractor {
                 tokens.len()
             )));
         }
-        let c = tokens.kind().channels();
+        let c = self.variant.token_channels();
         let rows: Vec<f32> = plan
             .input
             .iter()

@@ -20,9 +20,8 @@
 //!   (solve with npr-poisson) or vertex positions `#V by 3`.
 //! - [`PoseNets`]: both with one parameter map, seeded initialization and safetensors
 //!   checkpoints with the [`NetsConfig`] beside them as JSON.
-//! - For the code that trains them: [`Adam`] with saveable moments (exact resume) and
-//!   [`write_dir_atomically`] for checkpoint folders, shared by the trainer (npr-pipeline) and the
-//!   per-identity refinement (npr-refine); [`FolderLock`], one run per output folder.
+//! - For the code that trains them: [`Adam`] with saveable moments (exact resume); checkpoint
+//!   folders are written with npr-fs.
 //!
 //! ```
 //! use candle_core::Device;
@@ -64,35 +63,33 @@
 //! couple points and stays defined for the small sets of the last levels.
 
 mod applier;
-mod atomic;
 mod budget;
 mod config;
 mod error;
 mod extractor;
 mod init;
 mod latent;
-mod lock;
 mod memo;
 mod model;
 mod optim;
 mod tensor_file;
 mod tokens;
+mod variant;
 
 pub mod layers;
 
 pub use applier::{PoseApplier, QUERY_BLOCK};
-pub use atomic::{recover_dir, write_dir_atomically};
 pub use budget::check_fits;
 pub use config::{
-    ApplierConfig, ApplierOutput, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig,
-    SamplingFrame, TokenKind, TransitionKind,
+    ApplierConfig, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, SamplingFrame,
+    TransitionKind,
 };
 pub use error::{NetsError, Result, TensorMismatch};
 pub use extractor::{ExtractorPlan, PoseExtractor};
 pub use init::SeededInit;
 pub use latent::PoseLatent;
-pub use lock::FolderLock;
 pub use model::{CHECKPOINT_FORMAT, PoseNets};
 pub use optim::{Adam, AdamConfig};
 pub use tensor_file::{CHECKSUM_KEY, save_tensors, save_varmap, verify_tensors};
 pub use tokens::Tokens;
+pub use variant::Variant;

@@ -62,8 +62,8 @@ impl PoseNets {
     /// g and h of `config` with their parameters from `vb`.
     fn networks(config: NetsConfig, vb: VarBuilder) -> Result<(PoseExtractor, PoseApplier)> {
         Ok((
-            PoseExtractor::new(config.extractor, vb.pp("extractor"))?,
-            PoseApplier::new(config.applier, vb.pp("applier"))?,
+            PoseExtractor::new(config.variant, config.extractor, vb.pp("extractor"))?,
+            PoseApplier::new(config.variant, config.applier, vb.pp("applier"))?,
         ))
     }
 

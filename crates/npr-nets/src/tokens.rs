@@ -3,15 +3,15 @@
 use npr_geom::ops::{FaceGradients, FaceJacobians, face_centroids};
 use npr_geom::{DVec3, TriMesh};
 
-use crate::{NetsError, Result, TokenKind};
+use crate::{NetsError, Result, Variant};
 
 /// `#N` tokens: positions `P  #N by 3` (for sampling, neighbours and positional terms) and input
-/// features `X  #N by C` (`C` = [`TokenKind::channels`]), row-major f32; optionally the same
+/// features `X  #N by C` (`C` = [`Variant::token_channels`]), row-major f32; optionally the same
 /// tokens' positions on the template at rest `R  #N by 3`, which an extractor sampling at rest
 /// ([`crate::SamplingFrame::Rest`]) needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tokens {
-    kind: TokenKind,
+    variant: Variant,
     positions: Vec<DVec3>,
     rest: Option<Vec<DVec3>>,
     features: Vec<f32>,
@@ -22,7 +22,7 @@ impl Tokens {
     /// whose gradients are `template` (npr-geom's row-major layout).
     pub fn faces(template: &FaceGradients, pose: &TriMesh) -> Result<Self> {
         Ok(Self {
-            kind: TokenKind::Faces,
+            variant: Variant::Jacobian,
             positions: face_centroids(pose),
             rest: None,
             features: FaceJacobians::of_pose(template, pose)?.to_f32_flat(),
@@ -37,25 +37,26 @@ impl Tokens {
             .flat_map(|p| p.to_array().map(|c| c as f32))
             .collect();
         Self {
-            kind: TokenKind::Vertices,
+            variant: Variant::Vertex,
             positions,
             rest: None,
             features,
         }
     }
 
-    /// Tokens from raw arrays; `features` must hold `kind.channels()` values per position.
-    pub fn from_parts(kind: TokenKind, positions: Vec<DVec3>, features: Vec<f32>) -> Result<Self> {
-        if features.len() != positions.len() * kind.channels() {
+    /// Tokens from raw arrays; `features` must hold `variant.token_channels()` values per
+    /// position.
+    pub fn from_parts(variant: Variant, positions: Vec<DVec3>, features: Vec<f32>) -> Result<Self> {
+        if features.len() != positions.len() * variant.token_channels() {
             return Err(NetsError::Tokens(format!(
-                "{} positions need {} feature values for {kind:?} tokens, got {}",
+                "{} positions need {} feature values for {variant} tokens, got {}",
                 positions.len(),
-                positions.len() * kind.channels(),
+                positions.len() * variant.token_channels(),
                 features.len()
             )));
         }
         Ok(Self {
-            kind,
+            variant,
             positions,
             rest: None,
             features,
@@ -77,9 +78,9 @@ impl Tokens {
         Ok(self)
     }
 
-    /// The token kind.
-    pub fn kind(&self) -> TokenKind {
-        self.kind
+    /// The variant these tokens are for: face tokens (Jacobian) or vertex tokens (vertex).
+    pub fn variant(&self) -> Variant {
+        self.variant
     }
 
     /// Number of tokens `#N`.

@@ -10,24 +10,24 @@ use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
 use npr_nets::layers::{Neighbourhood, NormKind, Pooling, TransitionAttention};
 use npr_nets::{
     ExtractorConfig, FinalBlockKind, NetsConfig, NetsError, PoseLatent, PoseNets, SamplingFrame,
-    TokenKind, Tokens, TransitionKind,
+    Tokens, TransitionKind, Variant,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
 use common::{fox_frame, max_abs, vertices_tensor};
 
-fn tokens_for(kind: TokenKind) -> (Tokens, Vec<DVec3>) {
+fn tokens_for(kind: Variant) -> (Tokens, Vec<DVec3>) {
     let (template, pose) = fox_frame();
     match kind {
-        TokenKind::Faces => {
+        Variant::Jacobian => {
             let grads = FaceGradients::new(&template).unwrap();
             (
                 Tokens::faces(&grads, &pose).unwrap(),
                 face_centroids(&template),
             )
         }
-        TokenKind::Vertices => (Tokens::vertices(&pose), template.positions().to_vec()),
+        Variant::Vertex => (Tokens::vertices(&pose), template.positions().to_vec()),
     }
 }
 
@@ -35,29 +35,29 @@ fn tokens_for(kind: TokenKind) -> (Tokens, Vec<DVec3>) {
 fn output_shapes_small_and_default() {
     for config in [
         NetsConfig::small(),
-        NetsConfig::small().vertex_variant(),
+        NetsConfig::small().with_variant(Variant::Vertex),
         NetsConfig::default(),
     ] {
         let nets = PoseNets::new(config, 1, &Device::Cpu).unwrap();
-        let (tokens, queries) = tokens_for(config.extractor.tokens);
+        let (tokens, queries) = tokens_for(config.variant);
         let latent = nets.extractor().extract(&tokens, 0).unwrap();
         let (k, d) = (config.extractor.keypoints, config.extractor.latent_dim);
         assert_eq!(latent.keypoints().dims(), [k, 3]);
         assert_eq!(latent.features().dims(), [k, d]);
         assert_eq!(latent.global().dims(), [d]);
         let out = nets.applier().forward(&latent, &queries).unwrap();
-        match config.extractor.tokens {
-            TokenKind::Faces => assert_eq!(out.dims(), [queries.len(), 3, 3]),
-            TokenKind::Vertices => assert_eq!(out.dims(), [queries.len(), 3]),
+        match config.variant {
+            Variant::Jacobian => assert_eq!(out.dims(), [queries.len(), 3, 3]),
+            Variant::Vertex => assert_eq!(out.dims(), [queries.len(), 3]),
         }
     }
 }
 
 #[test]
 fn zero_initialized_head_starts_at_the_template() {
-    let config = NetsConfig::small().vertex_variant();
+    let config = NetsConfig::small().with_variant(Variant::Vertex);
     let nets = PoseNets::new(config, 2, &Device::Cpu).unwrap();
-    let (tokens, queries) = tokens_for(TokenKind::Vertices);
+    let (tokens, queries) = tokens_for(Variant::Vertex);
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
     let out = nets.applier().forward(&latent, &queries).unwrap();
     assert_eq!(common::mse(&out, &vertices_tensor(&queries)), 0.0);
@@ -70,10 +70,10 @@ fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
 
 /// The latent of the Fox frame under `config` is the same for a shuffled token order.
 fn assert_latent_ignores_token_order(config: NetsConfig) {
-    let kind = config.extractor.tokens;
+    let kind = config.variant;
     let nets = PoseNets::new(config, 3, &Device::Cpu).unwrap();
     let (tokens, _) = tokens_for(kind);
-    let c = kind.channels();
+    let c = kind.token_channels();
     let mut perm: Vec<usize> = (0..tokens.len()).collect();
     perm.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
     let permuted = Tokens::from_parts(
@@ -101,12 +101,12 @@ fn assert_latent_ignores_token_order(config: NetsConfig) {
 #[test]
 fn latent_does_not_depend_on_token_order() {
     for (kind, subsample) in [
-        (TokenKind::Faces, None),
-        (TokenKind::Faces, Some(400)),
-        (TokenKind::Vertices, None),
+        (Variant::Jacobian, None),
+        (Variant::Jacobian, Some(400)),
+        (Variant::Vertex, None),
     ] {
         let mut config = NetsConfig::small();
-        config.extractor.tokens = kind;
+        config.variant = kind;
         config.extractor.max_input_tokens = subsample;
         assert_latent_ignores_token_order(config);
     }
@@ -115,7 +115,7 @@ fn latent_does_not_depend_on_token_order() {
 #[test]
 fn global_code_is_recomputable() {
     let nets = PoseNets::new(NetsConfig::small(), 4, &Device::Cpu).unwrap();
-    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (tokens, _) = tokens_for(Variant::Jacobian);
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
     let again = latent.recompute_global(nets.extractor()).unwrap();
     assert_eq!(max_diff(latent.global(), again.global()), 0.0);
@@ -133,17 +133,17 @@ fn global_code_is_recomputable() {
 fn assert_every_parameter_learns(config: NetsConfig) {
     let nets = PoseNets::new(config, 5, &Device::Cpu).unwrap();
     let (template, pose) = fox_frame();
-    let (tokens, queries) = tokens_for(config.extractor.tokens);
+    let (tokens, queries) = tokens_for(config.variant);
     let plan = nets.extractor().plan(&tokens, 0).unwrap();
-    let target = match config.extractor.tokens {
-        TokenKind::Faces => {
+    let target = match config.variant {
+        Variant::Jacobian => {
             let grads = FaceGradients::new(&template).unwrap();
             let j = npr_geom::ops::FaceJacobians::of_pose(&grads, &pose)
                 .unwrap()
                 .to_f32_flat();
             Tensor::from_vec(j, (queries.len(), 3, 3), &Device::Cpu).unwrap()
         }
-        TokenKind::Vertices => vertices_tensor(pose.positions()),
+        Variant::Vertex => vertices_tensor(pose.positions()),
     };
     let loss = || {
         let latent = nets.extractor().forward(&tokens, &plan).unwrap();
@@ -185,7 +185,7 @@ fn assert_every_parameter_learns(config: NetsConfig) {
 #[test]
 fn gradients_reach_every_parameter() {
     assert_every_parameter_learns(NetsConfig::small());
-    assert_every_parameter_learns(NetsConfig::small().vertex_variant());
+    assert_every_parameter_learns(NetsConfig::small().with_variant(Variant::Vertex));
     let mut other = NetsConfig::small();
     other.extractor.norm = NormKind::Instance;
     other.extractor.pooling = Pooling::Max;
@@ -222,7 +222,7 @@ fn weights_and_latent(
 
 /// The same seed gives the same weights and latent bit for bit, another seed others.
 fn assert_seeded(config: NetsConfig) {
-    let (tokens, _) = tokens_for(config.extractor.tokens);
+    let (tokens, _) = tokens_for(config.variant);
     let (wa, za) = weights_and_latent(config, 11, &tokens);
     let (wb, zb) = weights_and_latent(config, 11, &tokens);
     let (wc, zc) = weights_and_latent(config, 12, &tokens);
@@ -315,7 +315,7 @@ fn checkpoint_mismatch_is_reported() {
 /// The small Jacobian networks with length scales measured on the Fox template and a non-zero
 /// output layer (the zero-initialized one makes every output the identity).
 fn measured_nets_with_live_head(seed: u64) -> (PoseNets, Vec<DVec3>) {
-    let (_, queries) = tokens_for(TokenKind::Faces);
+    let (_, queries) = tokens_for(Variant::Jacobian);
     let config = NetsConfig::small().with_length_scales_of(&queries).unwrap();
     let nets = PoseNets::new(config, seed, &Device::Cpu).unwrap();
     {
@@ -329,7 +329,7 @@ fn measured_nets_with_live_head(seed: u64) -> (PoseNets, Vec<DVec3>) {
 
 #[test]
 fn measured_length_scales_are_positive_and_deterministic() {
-    let (_, queries) = tokens_for(TokenKind::Faces);
+    let (_, queries) = tokens_for(Variant::Jacobian);
     let a = NetsConfig::small().with_length_scales_of(&queries).unwrap();
     let b = NetsConfig::small().with_length_scales_of(&queries).unwrap();
     assert_eq!(a, b);
@@ -357,7 +357,7 @@ fn measured_length_scales_are_positive_and_deterministic() {
 #[test]
 fn applier_output_on_a_face_does_not_depend_on_other_faces() {
     let (nets, queries) = measured_nets_with_live_head(11);
-    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (tokens, _) = tokens_for(Variant::Jacobian);
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
     let all = nets.applier().forward(&latent, &queries).unwrap();
     let identity = Tensor::eye(3, DType::F32, &Device::Cpu)
@@ -417,11 +417,11 @@ fn authors_block_variants() -> [(&'static str, NetsConfig); 5] {
 fn authors_blocks_output_shapes_and_checkpoint_names() {
     let vertex = (
         "small_authors vertex",
-        NetsConfig::small_authors().vertex_variant(),
+        NetsConfig::small_authors().with_variant(Variant::Vertex),
     );
     for (name, config) in authors_block_variants().into_iter().chain([vertex]) {
         let nets = PoseNets::new(config, 1, &Device::Cpu).unwrap();
-        let (tokens, queries) = tokens_for(config.extractor.tokens);
+        let (tokens, queries) = tokens_for(config.variant);
         let latent = nets.extractor().extract(&tokens, 0).unwrap();
         let (k, d) = (config.extractor.keypoints, config.extractor.latent_dim);
         assert_eq!(latent.keypoints().dims(), [k, 3], "{name}");
@@ -480,7 +480,7 @@ fn authors_blocks_latent_does_not_depend_on_token_order() {
     for (_, config) in authors_block_variants() {
         assert_latent_ignores_token_order(config);
     }
-    assert_latent_ignores_token_order(NetsConfig::small_authors().vertex_variant());
+    assert_latent_ignores_token_order(NetsConfig::small_authors().with_variant(Variant::Vertex));
 }
 
 #[test]
@@ -529,7 +529,7 @@ fn authors_blocks_configs_round_trip_and_older_json_parses() {
     nets.save(&path).unwrap();
     let loaded = PoseNets::load(&path, &Device::Cpu).unwrap();
     assert_eq!(loaded.config(), &preset);
-    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (tokens, _) = tokens_for(Variant::Jacobian);
     let a = nets.extractor().extract(&tokens, 0).unwrap();
     let b = loaded.extractor().extract(&tokens, 0).unwrap();
     assert_eq!(max_diff(a.features(), b.features()), 0.0);
@@ -620,7 +620,7 @@ fn sampling_at(sampling: SamplingFrame) -> NetsConfig {
 
 #[test]
 fn sampling_at_rest_equals_posed_sampling_when_rest_is_the_pose() {
-    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (tokens, _) = tokens_for(Variant::Jacobian);
     let queries = tokens.positions().to_vec();
     let at_rest = tokens.clone().with_rest(queries.clone()).unwrap();
     let posed = PoseNets::new(sampling_at(SamplingFrame::Posed), 11, &Device::Cpu).unwrap();
@@ -643,7 +643,7 @@ fn sampling_at_rest_equals_posed_sampling_when_rest_is_the_pose() {
 #[test]
 fn sampling_at_rest_anchors_each_posed_keypoint_at_its_rest_token() {
     // The Fox frame's tokens, "at rest" in the template's face centroids.
-    let (tokens, rest) = tokens_for(TokenKind::Faces);
+    let (tokens, rest) = tokens_for(Variant::Jacobian);
     let tokens = tokens.with_rest(rest.clone()).unwrap();
     let nets = PoseNets::new(sampling_at(SamplingFrame::Rest), 12, &Device::Cpu).unwrap();
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
@@ -672,7 +672,7 @@ fn sampling_at_rest_anchors_each_posed_keypoint_at_its_rest_token() {
 
 #[test]
 fn sampling_at_rest_needs_rest_positions() {
-    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (tokens, _) = tokens_for(Variant::Jacobian);
     let nets = PoseNets::new(sampling_at(SamplingFrame::Rest), 14, &Device::Cpu).unwrap();
     let err = nets.extractor().extract(&tokens, 0).unwrap_err();
     assert!(matches!(err, NetsError::MissingRest), "{err}");
@@ -699,7 +699,7 @@ fn configurations_without_a_sampling_frame_read_as_posed() {
 #[test]
 fn blocked_decoding_matches_decoding_subsets_and_inference() {
     let (nets, centroids) = measured_nets_with_live_head(8);
-    let (tokens, _) = tokens_for(TokenKind::Faces);
+    let (tokens, _) = tokens_for(Variant::Jacobian);
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
     let queries: Vec<DVec3> = (0..npr_nets::QUERY_BLOCK * 2 + 300)

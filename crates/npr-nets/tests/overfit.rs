@@ -21,7 +21,7 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (template, pose) = fox_frame();
-    let jacobian = config.extractor.tokens == npr_nets::TokenKind::Faces;
+    let jacobian = config.variant == npr_nets::Variant::Jacobian;
     let (tokens, queries, solver, target) = if jacobian {
         let grads = FaceGradients::new(&template).unwrap();
         let solver = PoissonSolver::new(&template, NullSpace::default()).unwrap();
@@ -84,7 +84,11 @@ fn overfit(config: NetsConfig, steps: usize, lr: f64) -> (f32, f32, f64) {
 
 #[test]
 fn overfits_one_fox_frame_vertex_variant() {
-    let (before, after, _) = overfit(NetsConfig::small().vertex_variant(), 200, 1e-3);
+    let (before, after, _) = overfit(
+        NetsConfig::small().with_variant(npr_nets::Variant::Vertex),
+        200,
+        1e-3,
+    );
     assert!(before / after >= 50.0, "error {before} -> {after}");
 }
 

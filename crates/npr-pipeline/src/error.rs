@@ -21,6 +21,9 @@ pub enum PipelineError {
     /// A network problem (configuration, checkpoint, shapes).
     #[error(transparent)]
     Nets(#[from] npr_nets::NetsError),
+    /// An atomic write or a folder lock failed (npr-fs).
+    #[error(transparent)]
+    Fs(#[from] npr_fs::FsError),
     /// A Poisson-solve problem (a template whose Laplacian cannot be factorized, bad Jacobians).
     #[error(transparent)]
     Poisson(#[from] npr_poisson::PoissonError),

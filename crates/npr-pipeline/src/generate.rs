@@ -90,7 +90,7 @@ impl PoseModel {
         progress: impl FnMut(&StepLosses),
     ) -> Result<Trained> {
         let dir = Self::diffusion_dir(model_dir);
-        let _lock = npr_nets::FolderLock::acquire(&dir)?;
+        let _lock = npr_fs::FolderLock::acquire(&dir)?;
         let latents = self.training_latents(model_dir, poses)?;
         let checkpoints = CheckpointPolicy {
             dir: dir.join("checkpoint"),
@@ -99,7 +99,7 @@ impl PoseModel {
         };
         let trained = npr_diffusion::train(&latents, options, Some(checkpoints), progress)?;
         let fingerprint = poses_fingerprint(poses);
-        npr_nets::write_dir_atomically(&dir, |tmp| -> Result<()> {
+        npr_fs::write_dir_atomically(&dir, |tmp| -> Result<()> {
             trained.model.save(tmp)?;
             write_latents(tmp, &latents, &fingerprint)?;
             let info = TrainInfo {

@@ -29,19 +29,18 @@ mod refined;
 mod resume;
 mod target;
 mod train;
-mod variant;
 
 pub use error::{PipelineError, Result};
 pub use eval::{EvalReport, EvalSet, EvalTarget, TargetReport};
 pub use generate::DIFFUSION_DIR;
 pub use model::{MODEL_FORMAT, PoseModel, measured_config};
-pub use npr_nets::{Adam, AdamConfig, recover_dir, write_dir_atomically};
+pub use npr_nets::Variant;
+pub use npr_nets::{Adam, AdamConfig};
 pub use prepared::PreparedMesh;
 pub use refined::{REFINED_DIR, safe_file_name};
 pub use resume::Resume;
 pub use target::TargetTemplate;
 pub use train::{
-    EvalPoses, LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainSummary, Trainer,
-    describe,
+    EvalPoses, LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainProgress,
+    TrainSummary, Trainer, describe,
 };
-pub use variant::Variant;

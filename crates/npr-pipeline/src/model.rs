@@ -3,10 +3,11 @@
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
+use npr_fs::write_dir_atomically;
 use npr_geom::ops::FaceGradients;
 use npr_geom::{DVec3, TriMesh};
 use npr_io::obj::{read_obj, write_obj};
-use npr_nets::{ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens, write_dir_atomically};
+use npr_nets::{ExtractorPlan, NetsConfig, PoseLatent, PoseNets, Tokens};
 use serde::{Deserialize, Serialize};
 
 use crate::{PipelineError, Result, TargetTemplate, Variant};
@@ -51,14 +52,7 @@ impl PoseModel {
     /// Pairs `nets` with the source identity's `template` (as given: it is cleaned and
     /// normalized here).
     pub fn new(nets: PoseNets, template: &TriMesh) -> Result<Self> {
-        let variant = Variant::of(nets.config()).ok_or_else(|| PipelineError::InvalidArgument {
-            name: "networks",
-            message: format!(
-                "{:?} tokens with {:?} output is neither the Jacobian nor the vertex variant",
-                nets.config().extractor.tokens,
-                nets.config().applier.output
-            ),
-        })?;
+        let variant = nets.config().variant;
         let source = TargetTemplate::new(template, variant)?;
         let source_grads = match variant {
             Variant::Jacobian => Some(FaceGradients::new(source.prepared().mesh())?),

@@ -87,7 +87,7 @@ impl PoseModel {
         progress: impl FnMut(&FitProgress),
     ) -> Result<Fitted> {
         let dir = Self::refined_dir(model_dir, target.name());
-        let _lock = npr_nets::FolderLock::acquire(&dir)?;
+        let _lock = npr_fs::FolderLock::acquire(&dir)?;
         // Detached at once: each latent would otherwise keep g's whole forward pass alive
         // (g's weights are trainable variables), 24 GB for 300 body poses.
         let latents = poses
@@ -114,7 +114,7 @@ impl PoseModel {
             poses: poses.len(),
             target: target.name().into(),
         };
-        npr_nets::write_dir_atomically(&dir, |tmp| -> Result<()> {
+        npr_fs::write_dir_atomically(&dir, |tmp| -> Result<()> {
             fitted.refinement.save(&tmp.join(REFINEMENT_FILE))?;
             write_json(&tmp.join(FIT_FILE), &info)?;
             let path = tmp.join(LOG_FILE);

@@ -6,7 +6,8 @@ use std::path::Path;
 use candle_core::Device;
 use npr_data::PoseSet;
 use npr_pipeline::{
-    LogLine, PipelineError, PoseModel, RunOptions, TrainData, TrainOptions, Trainer, Variant,
+    LogLine, PipelineError, PoseModel, RunOptions, TrainData, TrainOptions, TrainProgress, Trainer,
+    Variant,
 };
 
 fn data() -> TrainData {
@@ -31,8 +32,6 @@ fn options(variant: Variant) -> TrainOptions {
 const RUN: RunOptions = RunOptions {
     eval_every: 2,
     checkpoint_every: 2,
-    progress: false,
-    verbose: false,
 };
 
 fn weights(dir: &Path) -> Vec<u8> {
@@ -61,12 +60,12 @@ fn killed_run_resumes_bit_for_bit() {
 
     Trainer::new(&data, opts, &straight, false, &Device::Cpu)
         .unwrap()
-        .run(&RUN)
+        .run(&RUN, |_| {})
         .unwrap();
 
     // "Killed" after step 3: checkpoints at 2 exist, step 3's progress and its log are lost.
     let mut first = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap();
-    let partial = first.run_until(3, &RUN).unwrap();
+    let partial = first.run_until(3, &RUN, |_| {}).unwrap();
     assert_eq!(partial.steps, 3);
     assert!(
         !killed.join("model").exists(),
@@ -76,7 +75,33 @@ fn killed_run_resumes_bit_for_bit() {
 
     let mut resumed = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap();
     assert_eq!(resumed.resumed_from(), 2);
-    let summary = resumed.run(&RUN).unwrap();
+    // The progress callback hears every step of this run and each evaluation before and after.
+    let mut events = Vec::new();
+    let summary = resumed
+        .run(&RUN, |event| {
+            events.push(match event {
+                TrainProgress::Step { step, steps, loss } => {
+                    assert!(loss.is_finite() && steps == 6);
+                    format!("step {step}")
+                }
+                TrainProgress::Evaluating { step } => format!("evaluating {step}"),
+                TrainProgress::Logged(line) => format!("logged {}", line.step),
+            })
+        })
+        .unwrap();
+    assert_eq!(
+        events,
+        [
+            "step 3",
+            "step 4",
+            "evaluating 4",
+            "logged 4",
+            "step 5",
+            "step 6",
+            "evaluating 6",
+            "logged 6"
+        ]
+    );
     assert_eq!((summary.resumed_from, summary.steps), (2, 6));
     // Every evaluated transfer is also checked face by face for inverted faces.
     let eval = summary.last.as_ref().and_then(|l| l.eval.as_ref()).unwrap();
@@ -120,7 +145,7 @@ fn resuming_with_other_options_is_refused() {
     let opts = options(Variant::Vertex);
     Trainer::new(&data, opts, &out, false, &Device::Cpu)
         .unwrap()
-        .run_until(2, &RUN)
+        .run_until(2, &RUN, |_| {})
         .unwrap();
     let other = TrainOptions { lr: 5e-4, ..opts };
     let err = Trainer::new(&data, other, &out, false, &Device::Cpu).unwrap_err();
@@ -154,7 +179,7 @@ fn model_folder_round_trips_and_transfers_identically() {
     };
     let summary = Trainer::new(&data, opts, &out, false, &Device::Cpu)
         .unwrap()
-        .run(&RUN)
+        .run(&RUN, |_| {})
         .unwrap();
     let model = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();
     assert_eq!(model.variant(), Variant::Jacobian);
@@ -188,20 +213,20 @@ fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     };
     Trainer::new(&data, opts, &plain, false, &Device::Cpu)
         .unwrap()
-        .run(&RUN)
+        .run(&RUN, |_| {})
         .unwrap();
     Trainer::new(&data, jittered, &straight, false, &Device::Cpu)
         .unwrap()
-        .run(&RUN)
+        .run(&RUN, |_| {})
         .unwrap();
     assert_ne!(weights(&plain), weights(&straight), "the jitter is used");
     Trainer::new(&data, jittered, &killed, false, &Device::Cpu)
         .unwrap()
-        .run_until(3, &RUN)
+        .run_until(3, &RUN, |_| {})
         .unwrap();
     let mut resumed = Trainer::new(&data, jittered, &killed, false, &Device::Cpu).unwrap();
     assert_eq!(resumed.resumed_from(), 2);
-    resumed.run(&RUN).unwrap();
+    resumed.run(&RUN, |_| {}).unwrap();
     drop(resumed);
     assert_eq!(weights(&straight), weights(&killed));
     // A run with another jitter is not resumed from these checkpoints.
@@ -239,10 +264,7 @@ fn a_second_trainer_on_a_busy_folder_is_refused() {
     let first = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
     let err = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap_err();
     assert!(
-        matches!(
-            err,
-            PipelineError::Nets(npr_nets::NetsError::FolderBusy { .. })
-        ),
+        matches!(err, PipelineError::Fs(npr_fs::FsError::FolderBusy { .. })),
         "{err}"
     );
     assert!(
@@ -264,14 +286,14 @@ fn a_nan_loss_stops_training_and_keeps_the_last_checkpoint() {
     let out = root.path().join("run");
     let opts = options(Variant::Jacobian);
     let mut trainer = Trainer::new(&data, opts, &out, false, &Device::Cpu).unwrap();
-    trainer.run_until(2, &RUN).unwrap();
+    trainer.run_until(2, &RUN, |_| {}).unwrap();
     let checkpoint = out.join("checkpoints/step-00000002/nets.safetensors");
     let before = std::fs::read(&checkpoint).unwrap();
     for var in trainer.model().nets().varmap().all_vars() {
         let nan = (var.as_tensor().ones_like().unwrap() * f64::NAN).unwrap();
         var.set(&nan).unwrap();
     }
-    let err = trainer.run(&RUN).unwrap_err();
+    let err = trainer.run(&RUN, |_| {}).unwrap_err();
     assert!(
         matches!(err, PipelineError::Diverged { step: 3, .. }),
         "{err}"
@@ -321,7 +343,7 @@ fn damaged_models_and_checkpoints_are_refused_naming_the_file() {
     };
     Trainer::new(&data, opts, &out, false, &Device::Cpu)
         .unwrap()
-        .run(&run)
+        .run(&run, |_| {})
         .unwrap();
     let model = out.join("model");
     let checkpoint = out.join("checkpoints/step-00000002");

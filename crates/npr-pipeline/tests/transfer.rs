@@ -8,7 +8,7 @@ use npr_pipeline::{PipelineError, PoseModel, TargetTemplate, Variant};
 
 fn model(variant: Variant) -> (PoseModel, npr_data::embedded::EmbeddedBody) {
     let body = npr_data::embedded::default_body().unwrap();
-    let nets = PoseNets::new(variant.configure(NetsConfig::small()), 3, &Device::Cpu).unwrap();
+    let nets = PoseNets::new(NetsConfig::small().with_variant(variant), 3, &Device::Cpu).unwrap();
     (PoseModel::new(nets, body.train.template()).unwrap(), body)
 }
 
@@ -90,7 +90,7 @@ fn saving_keeps_products_of_the_same_networks_only() {
         );
     }
     let other = PoseNets::new(
-        Variant::Jacobian.configure(NetsConfig::small()),
+        NetsConfig::small().with_variant(Variant::Jacobian),
         4,
         &Device::Cpu,
     )

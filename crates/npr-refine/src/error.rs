@@ -15,6 +15,9 @@ pub enum RefineError {
     /// The frozen networks failed (a latent of the wrong shape, too few keypoints).
     #[error(transparent)]
     Nets(#[from] npr_nets::NetsError),
+    /// An atomic write or a folder lock failed (npr-fs).
+    #[error(transparent)]
+    Fs(#[from] npr_fs::FsError),
     /// The Poisson solve of the target failed.
     #[error(transparent)]
     Poisson(#[from] npr_poisson::PoissonError),

@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::Tensor;
-use npr_nets::{Adam, PoseLatent, PoseNets, recover_dir, write_dir_atomically};
+use npr_fs::{recover_dir, write_dir_atomically};
+use npr_nets::{Adam, PoseLatent, PoseNets};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
 use npr_geom::{DVec3, TriMesh};
-use npr_nets::{ApplierOutput, NetsConfig, PoseApplier, PoseExtractor, PoseLatent, PoseNets};
+use npr_nets::{NetsConfig, PoseApplier, PoseExtractor, PoseLatent, PoseNets, Variant};
 use npr_poisson::{NullSpace, PoissonSolver};
 use sha2::{Digest, Sha256};
 
@@ -160,8 +160,8 @@ impl FrozenNets {
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
         Ok(Self {
             config,
-            extractor: PoseExtractor::new(config.extractor, vb.pp("extractor"))?,
-            applier: PoseApplier::new(config.applier, vb.pp("applier"))?,
+            extractor: PoseExtractor::new(config.variant, config.extractor, vb.pp("extractor"))?,
+            applier: PoseApplier::new(config.variant, config.applier, vb.pp("applier"))?,
         })
     }
 
@@ -188,8 +188,8 @@ impl FrozenNets {
     /// latent it is given, so a refined latent is looked up at its refined keypoints.
     pub fn decode(&self, latent: &PoseLatent, target: &RefineTarget) -> Result<Tensor> {
         let out = self.applier.forward(latent, target.queries())?;
-        match (self.config.applier.output, target.solver()) {
-            (ApplierOutput::Jacobians, Some(solver)) => {
+        match (self.config.variant, target.solver()) {
+            (Variant::Jacobian, Some(solver)) => {
                 let v = solver.solve_tensor(&out)?;
                 let mean = mean_point(target.mesh().positions());
                 let mean = Tensor::from_vec(
@@ -199,17 +199,13 @@ impl FrozenNets {
                 )?;
                 Ok(v.broadcast_add(&mean)?)
             }
-            (ApplierOutput::Vertices, None) => Ok(out),
-            (output, solver) => Err(RefineError::Target {
+            (Variant::Vertex, None) => Ok(out),
+            (variant, solver) => Err(RefineError::Target {
                 target: target.name().to_string(),
                 message: format!(
-                    "the networks output {output:?} but the target was built {} a Poisson \
-                     solver; use RefineTarget::{} for these networks",
+                    "the networks are of the {variant} variant but the target was built {} a \
+                     Poisson solver; use RefineTarget::{variant} for these networks",
                     if solver.is_some() { "with" } else { "without" },
-                    match output {
-                        ApplierOutput::Jacobians => "jacobian",
-                        ApplierOutput::Vertices => "vertex",
-                    }
                 ),
             }),
         }

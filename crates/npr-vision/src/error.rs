@@ -161,7 +161,7 @@ pub enum VisionError {
         /// The checkpoint folder.
         checkpoint: PathBuf,
     },
-    /// The optimizer or an atomic folder write of npr-nets failed.
+    /// The optimizer of npr-nets failed.
     #[error("{context}: {source}")]
     Nets {
         /// What was being done.
@@ -169,6 +169,9 @@ pub enum VisionError {
         /// npr-nets' error (boxed: its checkpoint-mismatch lists make it large).
         source: Box<npr_nets::NetsError>,
     },
+    /// An atomic write or a folder lock failed (npr-fs).
+    #[error(transparent)]
+    Fs(#[from] npr_fs::FsError),
 }
 
 impl VisionError {
@@ -183,16 +186,6 @@ impl VisionError {
         move |source| Self::Io {
             path: path.to_path_buf(),
             source,
-        }
-    }
-}
-
-/// The errors of npr-nets' atomic folder writes, for [`npr_nets::write_dir_atomically`].
-impl From<npr_nets::NetsError> for VisionError {
-    fn from(source: npr_nets::NetsError) -> Self {
-        Self::Nets {
-            context: "writing a folder atomically".into(),
-            source: Box::new(source),
         }
     }
 }

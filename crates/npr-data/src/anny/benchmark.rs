@@ -27,13 +27,15 @@ use std::time::Instant;
 use glam::DMat3;
 use rayon::prelude::*;
 
-use super::identity_sampler::{CLOSE_SIGMA, IdentitySampler, WIDE_SIGMA};
+use super::identity_sampler::IdentitySampler;
 use super::macros::MacroParams;
 use super::model::{AnnyModel, BODY_VERTICES};
 use super::pose_sampler::SamplerKind;
 use super::retopology::{REDUCED_TOPOLOGY, Retopology};
 use super::rig::Joints;
 use crate::{DataError, PoseSet, Result};
+
+pub use super::manifest::{BenchmarkIdentity, BenchmarkManifest, BenchmarkSeeds, MANIFEST_FILE};
 
 /// File extension of the benchmark's pose caches.
 pub const EXTENSION: &str = "poseset";
@@ -288,9 +290,8 @@ pub fn make_benchmark(
             Ok((set.vertex_count(), set.face_count(), file_info(path)?))
         })
         .collect::<Result<Vec<_>>>()?;
-    let manifest = out.join("benchmark.json");
-    let json = manifest_json(config, &identities, written[0].0, written[0].1);
-    std::fs::write(&manifest, json).map_err(DataError::io(&manifest))?;
+    let manifest =
+        BenchmarkManifest::new(config, &identities, written[0].0, written[0].1).write(out)?;
     let mut files: Vec<WrittenFile> = written.iter().map(|w| w.2.clone()).collect();
     files.push(file_info(manifest)?);
     Ok(BenchmarkReport {
@@ -306,53 +307,4 @@ fn file_info(path: PathBuf) -> Result<WrittenFile> {
         .map_err(DataError::io(&path))?
         .len();
     Ok(WrittenFile { path, bytes })
-}
-
-/// The parameters of `p` as a JSON object.
-pub fn params_json(p: &MacroParams) -> serde_json::Value {
-    serde_json::json!({
-        "gender": p.gender, "age": p.age, "muscle": p.muscle, "weight": p.weight,
-        "height": p.height, "proportions": p.proportions, "race": p.race,
-    })
-}
-
-fn manifest_json(
-    config: &BenchmarkConfig,
-    identities: &[MacroParams],
-    vertices: usize,
-    faces: usize,
-) -> String {
-    let ids: Vec<_> = identities
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            serde_json::json!({
-                "file": format!("{}.{EXTENSION}", test_stem(i)),
-                "ood_file": format!("{}.{EXTENSION}", ood_stem(i)),
-                "spread": if i < config.close { CLOSE_SIGMA } else { WIDE_SIGMA },
-                "params": params_json(p),
-            })
-        })
-        .collect();
-    let v = serde_json::json!({
-        "generator": "npr-data anny::benchmark (cargo xtask make-body-benchmark)",
-        "source": "anny 0.6.2 wheel, MakeHuman/MPFB2 assets (CC0 1.0)",
-        "topology": if config.reduced { REDUCED_TOPOLOGY } else { "hm08 body group" },
-        "vertices": vertices,
-        "faces": faces,
-        "train_poses": config.train_poses,
-        "test_poses": config.test_poses,
-        "ood_poses": config.ood_poses,
-        "ood_sampler": SamplerKind::Wide.description(),
-        "seeds": {
-            "train": config.train_seed, "test": config.test_seed,
-            "identities": config.identity_seed, "ood": config.ood_seed,
-        },
-        "default_identity": params_json(&MacroParams::default()),
-        "train": format!("train.{EXTENSION}"),
-        "test_source": format!("test-source.{EXTENSION}"),
-        "ood_source": format!("ood-source.{EXTENSION}"),
-        "test_identities": ids,
-    });
-    serde_json::to_string_pretty(&v).expect("JSON values serialize")
 }

@@ -29,7 +29,8 @@
 use crate::{DataError, Result};
 
 /// The MakeHuman macro parameters, each in `[0, 1]`; [`Default`] is MakeHuman's default human.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Serialized as an object with these field names (the benchmark manifests record them).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MacroParams {
     /// 0 = female, 1 = male.
     pub gender: f64,

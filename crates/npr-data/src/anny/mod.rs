@@ -20,6 +20,7 @@ pub mod fetch;
 mod identity_sampler;
 mod limits;
 mod macros;
+mod manifest;
 mod model;
 mod pose_sampler;
 pub mod pose_stats;

@@ -56,7 +56,7 @@ pub fn config(jacobian: bool) -> NetsConfig {
     c.applier.head_width = 16;
     c.applier.head_blocks = 1;
     if !jacobian {
-        c = c.vertex_variant();
+        c = c.with_variant(npr_nets::Variant::Vertex);
     }
     c
 }

@@ -74,7 +74,7 @@ impl Classifier {
     /// [`VisionError::WeightsMismatch`] when the weights are not those of the JSON's
     /// configuration.
     pub fn load(dir: &Path) -> Result<Self> {
-        npr_nets::recover_dir(dir)?;
+        npr_fs::recover_dir(dir)?;
         let info: ClassifierInfo = read_json(&dir.join("classifier.json"))?;
         if info.format != CLASSIFIER_FORMAT {
             return Err(VisionError::UnsupportedFolder {
@@ -94,7 +94,7 @@ impl Classifier {
     /// Writes `model.safetensors` and `classifier.json` into `dir` atomically (a reader sees
     /// the previous folder or this one).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        npr_nets::write_dir_atomically(dir, |tmp| {
+        npr_fs::write_dir_atomically(dir, |tmp| {
             save_weights(&self.varmap, &tmp.join("model.safetensors"))?;
             write_json(&tmp.join("classifier.json"), &self.info)
         })

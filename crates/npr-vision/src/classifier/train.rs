@@ -255,7 +255,7 @@ pub fn train_classifier(
             adam_steps: adam.steps(),
             history: history.clone(),
         };
-        npr_nets::write_dir_atomically(checkpoint, |dir| {
+        npr_fs::write_dir_atomically(checkpoint, |dir| {
             save_weights(&varmap, &dir.join("model.safetensors"))?;
             adam.save(&dir.join("adam.safetensors"))
                 .map_err(nets("writing Adam's moments"))?;
@@ -322,7 +322,7 @@ fn resume(
     varmap: &VarMap,
     adam: &mut Adam,
 ) -> Result<(usize, Vec<EpochSummary>)> {
-    npr_nets::recover_dir(dir)?;
+    npr_fs::recover_dir(dir)?;
     let state_path = dir.join("state.json");
     if !state_path.exists() {
         return Ok((0, Vec::new()));

@@ -1,0 +1,163 @@
+//! `benchmark.json`, the manifest of a generated body benchmark: what was generated, how, and
+//! which file holds which set. One type, written by [`super::benchmark::make_benchmark`] and
+//! read by the evaluation protocols.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::benchmark::{BenchmarkConfig, EXTENSION, ood_stem, test_stem};
+use super::identity_sampler::{CLOSE_SIGMA, WIDE_SIGMA};
+use super::macros::MacroParams;
+use super::pose_sampler::SamplerKind;
+use super::retopology::REDUCED_TOPOLOGY;
+use crate::{DataError, Result};
+
+/// The manifest's file name inside a benchmark folder.
+pub const MANIFEST_FILE: &str = "benchmark.json";
+
+/// The manifest of a body benchmark folder. File names are relative to the folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchmarkManifest {
+    /// What wrote the folder.
+    pub generator: String,
+    /// Where the body model came from, with its licence.
+    pub source: String,
+    /// The mesh topology (the full body group or the reduced retopology).
+    pub topology: String,
+    /// Vertices of every mesh.
+    pub vertices: usize,
+    /// Faces of every mesh.
+    pub faces: usize,
+    /// Training poses of the source identity.
+    pub train_poses: usize,
+    /// Test poses, the same on the source and every test identity.
+    pub test_poses: usize,
+    /// Out-of-distribution poses (another sampler), likewise.
+    pub ood_poses: usize,
+    /// The out-of-distribution sampler in words.
+    pub ood_sampler: String,
+    /// Every seed of the generation.
+    pub seeds: BenchmarkSeeds,
+    /// The source identity's macro parameters.
+    pub default_identity: MacroParams,
+    /// The source identity's training poses.
+    pub train: String,
+    /// The source identity in the test poses.
+    pub test_source: String,
+    /// The source identity in the out-of-distribution poses.
+    pub ood_source: String,
+    /// The test identities, close ones first.
+    pub test_identities: Vec<BenchmarkIdentity>,
+}
+
+/// The seeds a benchmark was generated with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BenchmarkSeeds {
+    /// Training poses.
+    pub train: u64,
+    /// Test poses.
+    pub test: u64,
+    /// Test identities.
+    pub identities: u64,
+    /// Out-of-distribution poses.
+    pub ood: u64,
+}
+
+/// One test identity of a benchmark.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchmarkIdentity {
+    /// The identity in the test poses.
+    pub file: String,
+    /// The identity in the out-of-distribution poses.
+    pub ood_file: String,
+    /// Its macro parameters.
+    pub params: MacroParams,
+    /// The standard deviation its parameters were drawn with around the source's: close
+    /// ([`CLOSE_SIGMA`]) or wide ([`WIDE_SIGMA`]).
+    pub spread: f64,
+}
+
+impl BenchmarkManifest {
+    /// The manifest of a benchmark generated with `config`, whose test identities are
+    /// `identities` (close first) and whose meshes have `vertices` and `faces`.
+    pub fn new(
+        config: &BenchmarkConfig,
+        identities: &[MacroParams],
+        vertices: usize,
+        faces: usize,
+    ) -> Self {
+        let file = |stem: &str| format!("{stem}.{EXTENSION}");
+        Self {
+            generator: "npr-data anny::benchmark (cargo xtask make-body-benchmark)".into(),
+            source: "anny 0.6.2 wheel, MakeHuman/MPFB2 assets (CC0 1.0)".into(),
+            topology: if config.reduced {
+                REDUCED_TOPOLOGY
+            } else {
+                "hm08 body group"
+            }
+            .into(),
+            vertices,
+            faces,
+            train_poses: config.train_poses,
+            test_poses: config.test_poses,
+            ood_poses: config.ood_poses,
+            ood_sampler: SamplerKind::Wide.description().into(),
+            seeds: BenchmarkSeeds {
+                train: config.train_seed,
+                test: config.test_seed,
+                identities: config.identity_seed,
+                ood: config.ood_seed,
+            },
+            default_identity: MacroParams::default(),
+            train: file("train"),
+            test_source: file("test-source"),
+            ood_source: file("ood-source"),
+            test_identities: identities
+                .iter()
+                .enumerate()
+                .map(|(i, &params)| BenchmarkIdentity {
+                    file: file(&test_stem(i)),
+                    ood_file: file(&ood_stem(i)),
+                    params,
+                    spread: if i < config.close {
+                        CLOSE_SIGMA
+                    } else {
+                        WIDE_SIGMA
+                    },
+                })
+                .collect(),
+        }
+    }
+
+    /// Writes the manifest into the benchmark folder `dir` (atomically); returns its path.
+    pub fn write(&self, dir: &Path) -> Result<PathBuf> {
+        let path = dir.join(MANIFEST_FILE);
+        let json = serde_json::to_string_pretty(self).expect("the manifest serializes");
+        npr_fs::write_bytes_atomically(&path, json.as_bytes())?;
+        Ok(path)
+    }
+
+    /// Reads the manifest of the benchmark folder `dir`; fails with [`DataError::Missing`]
+    /// (saying how to make one) when there is none, and with [`DataError::Parse`] naming the
+    /// file when it is not a manifest.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(MANIFEST_FILE);
+        if !path.is_file() {
+            return Err(DataError::Missing {
+                path,
+                hint: "no body benchmark there; make it with `cargo xtask fetch-data && cargo \
+                       xtask make-body-benchmark --reduced`"
+                    .into(),
+            });
+        }
+        let text = std::fs::read_to_string(&path).map_err(DataError::io(&path))?;
+        serde_json::from_str(&text).map_err(|e| {
+            DataError::parse(
+                &path,
+                e.line(),
+                format!("not a body benchmark manifest: {e}; make the benchmark again"),
+            )
+        })
+    }
+}

@@ -1,0 +1,106 @@
+//! What a training run is asked to do: [`TrainOptions`] (everything that changes the result and
+//! must match on resume) and [`RunOptions`] (how often to evaluate and checkpoint).
+
+use npr_nets::{AdamConfig, NetsConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::{PipelineError, Result, Variant};
+
+/// How to train (everything that changes the result; resuming requires the same values).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// Network sizes and the variant. [`Trainer::new`] replaces
+    /// the length scales with those measured on the source template.
+    pub config: NetsConfig,
+    /// Optimizer steps.
+    pub steps: u64,
+    /// Poses per step (the authors use 1).
+    pub batch: usize,
+    /// Learning rate at step 0.
+    pub lr: f64,
+    /// Learning rate at the last step; in between it follows a half cosine.
+    pub lr_final: f64,
+    /// Adam's β and ε.
+    pub adam: AdamConfig,
+    /// Seed of the initialization and of the pose order.
+    pub seed: u64,
+    /// Standard deviation of a seeded Gaussian offset added to every keypoint's anchor at every
+    /// training step, in applier length scales (0: none). h then learns keypoint lookups that
+    /// tolerate a target whose parts sit a little elsewhere than the source's.
+    #[serde(default)]
+    pub anchor_jitter: f64,
+}
+
+impl TrainOptions {
+    /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 2000
+    /// steps at 1e-3 decaying to 1e-4, batch 1: about eight and a half minutes on an idle 2-core
+    /// CPU for the embedded body.
+    pub fn small(variant: Variant) -> Self {
+        Self {
+            config: NetsConfig::small_rest().with_variant(variant),
+            steps: 2000,
+            batch: 1,
+            lr: 1e-3,
+            lr_final: 1e-4,
+            adam: AdamConfig::default(),
+            seed: 0,
+            anchor_jitter: 0.0,
+        }
+    }
+
+    /// The variant of `config`.
+    pub fn variant(&self) -> Variant {
+        self.config.variant
+    }
+
+    /// The learning rate of `step` (0-based).
+    pub fn lr_at(&self, step: u64) -> f64 {
+        let t = step as f64 / self.steps.max(1) as f64;
+        self.lr_final + 0.5 * (self.lr - self.lr_final) * (1.0 + (std::f64::consts::PI * t).cos())
+    }
+
+    /// Checks the values against their domains before anything is prepared.
+    pub(super) fn check(&self) -> Result<()> {
+        let bad = |name, message: String| Err(PipelineError::InvalidArgument { name, message });
+        if self.batch == 0 {
+            return bad("batch", "must be at least 1".into());
+        }
+        if !(self.anchor_jitter >= 0.0 && self.anchor_jitter.is_finite()) {
+            return bad(
+                "anchor_jitter",
+                format!(
+                    "{}: use 0 (none) or a positive number of length scales such as 0.5",
+                    self.anchor_jitter
+                ),
+            );
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite() && self.lr_final >= 0.0) {
+            return bad(
+                "learning rate",
+                format!(
+                    "{} → {}: use a positive value such as 1e-3",
+                    self.lr, self.lr_final
+                ),
+            );
+        }
+        Ok(self.config.validate()?)
+    }
+}
+
+/// How often to evaluate and checkpoint (neither changes the trained weights).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunOptions {
+    /// Evaluate every this many steps (and at the end); 0: only at the end.
+    pub eval_every: u64,
+    /// Checkpoint every this many steps (and at the end); 0: only at the end.
+    pub checkpoint_every: u64,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            eval_every: 100,
+            checkpoint_every: 100,
+        }
+    }
+}
