@@ -10,6 +10,22 @@
 //! sequences of a trained model's source identity moved onto new target templates,
 //! `refine`, the per-identity refinement α of a model fitted for target templates, and
 //! `train-diffusion` / `generate`, new poses sampled from a per-identity diffusion model.
+//!
+//! ```
+//! use clap::Parser;
+//! use npr_cli::{Cli, Command};
+//!
+//! // `npr train` on the embedded body, as a user types it (parsed only: running it trains).
+//! let cli = Cli::try_parse_from(["npr", "train", "--steps", "300", "--seed", "3"])?;
+//! let Command::Train(args) = &cli.command else {
+//!     panic!("parsed as {:?}", cli.command)
+//! };
+//! assert_eq!((args.steps, args.seed, args.poses.as_ref()), (Some(300), 3, None));
+//! // A typo is refused with clap's message naming the flag.
+//! let err = Cli::try_parse_from(["npr", "train", "--stpes", "300"]).unwrap_err();
+//! assert!(err.to_string().contains("--stpes"), "{err}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use std::path::Path;
 use std::time::Instant;

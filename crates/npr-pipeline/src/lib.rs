@@ -19,6 +19,37 @@
 //! - Generation (npr-diffusion, Sec. 3.5): [`PoseModel::train_diffusion`] trains the cascaded
 //!   diffusion model on the training poses' latents (cached) into [`DIFFUSION_DIR`];
 //!   [`PoseModel::generate`] samples latents that [`PoseModel::decode`] puts on any target.
+//!
+//! ```
+//! use candle_core::Device;
+//! use npr_geom::primitives::torus;
+//! use npr_nets::{NetsConfig, PoseNets};
+//! use npr_pipeline::{PoseModel, TargetTemplate, Variant};
+//!
+//! // A source identity and a target of another shape and tessellation.
+//! let source = torus(24, 12, 1.0, 0.3, 0.05, 1)?;
+//! let target = torus(20, 10, 1.0, 0.4, 0.0, 2)?;
+//! let nets = PoseNets::new(NetsConfig::small().with_variant(Variant::Jacobian), 0, &Device::Cpu)?;
+//! let model = PoseModel::new(nets, &source)?;
+//! let on_target = TargetTemplate::new(&target, model.variant())?;
+//! // Untrained, h predicts the identity Jacobian on every face, so the Poisson solve gives the
+//! // target template back, in the target's own frame, whatever the source pose.
+//! let moved = model.transfer(&source, &on_target)?;
+//! assert_eq!(moved.face_count(), target.face_count());
+//! let worst = moved
+//!     .positions()
+//!     .iter()
+//!     .zip(target.positions())
+//!     .map(|(a, b)| a.distance(*b))
+//!     .fold(0.0, f64::max);
+//! assert!(worst < 1e-4, "{worst}");
+//! // A model folder round trip keeps the transfer bit for bit.
+//! let dir = tempfile::tempdir()?;
+//! model.save(&dir.path().join("model"))?;
+//! let loaded = PoseModel::load(&dir.path().join("model"), &Device::Cpu)?;
+//! assert_eq!(loaded.transfer(&source, &on_target)?.positions(), moved.positions());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod error;
 mod eval;

@@ -26,6 +26,40 @@
 //!
 //! Geometry (the operator, the template) is assembled in f64, the networks and the loss run in
 //! f32.
+//!
+//! ```
+//! use candle_core::{Device, Tensor};
+//! use npr_geom::ops::FaceGradients;
+//! use npr_geom::primitives::torus;
+//! use npr_nets::{NetsConfig, PoseNets, Tokens};
+//! use npr_refine::{LossWeights, RefineLoss, Refinement, RefinerConfig};
+//!
+//! let device = Device::Cpu;
+//! let template = torus(24, 12, 1.0, 0.3, 0.05, 1)?;
+//! let nets = PoseNets::new(NetsConfig::small(), 0, &device)?;
+//! let tokens = Tokens::faces(&FaceGradients::new(&template)?, &template)?;
+//! let latent = nets.extractor().extract(&tokens, 0)?;
+//! // α before fitting is the identity, bit for bit (its last layer starts at zero).
+//! let alpha = Refinement::new(RefinerConfig::for_nets(nets.config()), 7, &device)?;
+//! let refined = alpha.refiner().refine(&latent, nets.extractor())?;
+//! let values = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
+//! assert_eq!(values(refined.keypoints())?, values(latent.keypoints())?);
+//! assert_eq!(values(refined.features())?, values(latent.features())?);
+//! // The geometric terms of Eq. 6 are zero on the template and grow when it is stretched.
+//! let loss = RefineLoss::new(&template, LossWeights::default(), &device)?;
+//! let rest: Vec<f32> = template
+//!     .positions()
+//!     .iter()
+//!     .flat_map(|p| p.to_array().map(|c| c as f32))
+//!     .collect();
+//! let v = Tensor::from_vec(rest, (template.vertex_count(), 3), &device)?;
+//! assert_eq!(loss.laplacian(&v)?.to_scalar::<f32>()?, 0.0);
+//! assert_eq!(loss.edge(&v)?.to_scalar::<f32>()?, 0.0);
+//! let stretched = v.affine(1.1, 0.0)?;
+//! assert!(loss.laplacian(&stretched)?.to_scalar::<f32>()? > 0.0);
+//! assert!(loss.edge(&stretched)?.to_scalar::<f32>()? > 0.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod config;
 mod error;

@@ -8,6 +8,31 @@
 //!   ground-truth variations, whose accuracy on transferred shapes is the paper's third metric.
 //!
 //! Images come in as npr-render's [`npr_render::Image`] (`H by W` RGBA8); networks are f32.
+//!
+//! ```
+//! use candle_core::{DType, Device, ModuleT, Tensor};
+//! use candle_nn::VarMap;
+//! use npr_nets::SeededInit;
+//! use npr_vision::{ResNet18, ResNet18Config};
+//!
+//! // The identity classifier's network for 9 identities, narrowed to width 8 to keep this fast.
+//! let config = ResNet18Config {
+//!     base_width: 8,
+//!     ..ResNet18Config::new(9)
+//! };
+//! let varmap = VarMap::new();
+//! let net = ResNet18::new(config, SeededInit::var_builder(&varmap, 0, &Device::Cpu))?;
+//! // A batch of two 64 × 64 RGB images → one logit per identity, in train (batch statistics)
+//! // and in evaluation mode (running statistics).
+//! let images = Tensor::rand(0f32, 1f32, (2, 3, 64, 64), &Device::Cpu)?;
+//! for train in [true, false] {
+//!     assert_eq!(net.forward_t(&images, train)?.dims(), &[2, 9]);
+//! }
+//! // A configuration without classes is refused before anything is built.
+//! let err = ResNet18Config::new(0).validate().unwrap_err().to_string();
+//! assert!(err.contains("at least 1 class"), "{err}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod error;
 
