@@ -80,7 +80,7 @@ impl PoseModel {
     /// Trains the diffusion model on the latents of `poses` ([`PoseModel::training_latents`])
     /// and stores it in `model_dir/diffusion/`. A killed run resumes from `checkpoint/` there
     /// as `resume` says ([`crate::Resume::DIFFUSION`] by default); `progress` is called after every step. A second training on the same
-    /// model folder at the same time is refused ([`npr_nets::FolderLock`]).
+    /// model folder at the same time is refused ([`npr_fs::FolderLock`]).
     pub fn train_diffusion(
         &self,
         model_dir: &Path,

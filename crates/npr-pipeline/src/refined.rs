@@ -76,7 +76,7 @@ impl PoseModel {
     /// source template's own frame), with g and h frozen, and stores it in
     /// [`PoseModel::refined_dir`]`(model_dir, target.name())`. A killed fit resumes from
     /// `checkpoint/` there as `resume` says ([`crate::Resume::REFINEMENT`] by default). `progress` is called after every step. A second fit
-    /// for the same target at the same time is refused ([`npr_nets::FolderLock`]).
+    /// for the same target at the same time is refused ([`npr_fs::FolderLock`]).
     pub fn fit_refinement(
         &self,
         model_dir: &Path,

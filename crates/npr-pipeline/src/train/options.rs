@@ -9,7 +9,7 @@ use crate::{PipelineError, Result, Variant};
 /// How to train (everything that changes the result; resuming requires the same values).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
-    /// Network sizes and the variant. [`Trainer::new`] replaces
+    /// Network sizes and the variant. [`crate::Trainer::new`] replaces
     /// the length scales with those measured on the source template.
     pub config: NetsConfig,
     /// Optimizer steps.
