@@ -9,9 +9,11 @@ use crate::{FsError, hidden_sibling};
 /// Writes a folder by filling a fresh sibling `.<name>.tmp` with `fill`, syncing its files, and
 /// renaming it over `dir` (the previous `dir`, if any, is first renamed to `.<name>.old` and
 /// removed after the swap). A crash between the two renames leaves `.<name>.old`, which
-/// [`recover_dir`] puts back. A failing `fill` leaves `dir` as it was. The temporary name is
-/// fixed, so a killed write's leftovers are cleared by the next one: hold a [`crate::FolderLock`]
-/// on `dir` where two processes may write it at once.
+/// [`recover_dir`] puts back; one after them leaves a stale `.<name>.old` beside the new `dir`,
+/// which the next write removes. A failing `fill` leaves `dir` as it was and removes the
+/// temporary folder. The temporary name is fixed, so a killed write's leftovers are cleared by
+/// the next one: hold a [`crate::FolderLock`] on `dir` where two processes may write it at once.
+/// Symbolic links inside the filled folder are kept as they are, not followed.
 pub fn write_dir_atomically<E: From<FsError>>(
     dir: &Path,
     fill: impl FnOnce(&Path) -> Result<(), E>,
@@ -22,9 +24,16 @@ pub fn write_dir_atomically<E: From<FsError>>(
         std::fs::remove_dir_all(&tmp).map_err(FsError::io(&tmp))?;
     }
     std::fs::create_dir_all(&tmp).map_err(FsError::io(&tmp))?;
-    fill(&tmp)?;
-    sync_tree(&tmp)?;
+    let filled = fill(&tmp).and_then(|()| Ok(sync_tree(&tmp)?));
+    if filled.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return filled;
+    }
     recover_dir(dir)?;
+    if old.exists() {
+        // Left by a write killed after its swap: `dir` is the newer folder.
+        std::fs::remove_dir_all(&old).map_err(FsError::io(&old))?;
+    }
     if dir.exists() {
         std::fs::rename(dir, &old).map_err(FsError::io(dir))?;
     }
@@ -46,20 +55,22 @@ pub fn recover_dir(dir: &Path) -> Result<(), FsError> {
     Ok(())
 }
 
-/// Syncs every file under `dir` (folders included, best effort) to disk.
+/// Syncs every file under `dir` to disk, and the folders' entries (best effort, as folders
+/// cannot be opened for syncing everywhere), `dir` itself included; symbolic links are not
+/// followed.
 fn sync_tree(dir: &Path) -> Result<(), FsError> {
     for entry in std::fs::read_dir(dir).map_err(FsError::io(dir))? {
-        let path = entry.map_err(FsError::io(dir))?.path();
-        if path.is_dir() {
+        let entry = entry.map_err(FsError::io(dir))?;
+        let kind = entry.file_type().map_err(FsError::io(dir))?;
+        let path = entry.path();
+        if kind.is_dir() {
             sync_tree(&path)?;
-            if let Ok(d) = std::fs::File::open(&path) {
-                let _ = d.sync_all();
-            }
-        } else {
-            std::fs::File::open(&path)
-                .and_then(|f| f.sync_all())
-                .map_err(FsError::io(&path))?;
+        } else if kind.is_file() {
+            crate::file::sync_file(&path)?;
         }
+    }
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
     }
     Ok(())
 }
@@ -94,9 +105,38 @@ mod tests {
         assert!(err.is_err());
         assert!(!dir.join("c").exists());
         assert_eq!(std::fs::read_to_string(dir.join("sub/b")).unwrap(), "2");
+        assert!(
+            !root.path().join(".model.tmp").exists(),
+            "a failed fill leaves no temporary folder"
+        );
         // Killed between the renames: the old folder comes back.
         std::fs::rename(&dir, root.path().join(".model.old")).unwrap();
         recover_dir(&dir).unwrap();
         assert_eq!(std::fs::read_to_string(dir.join("sub/b")).unwrap(), "2");
+        // Killed after the swap, before the old folder was removed: the next write goes on.
+        std::fs::create_dir(root.path().join(".model.old")).unwrap();
+        write_dir_atomically(&dir, |t| write(t, "d", "4")).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("d")).unwrap(), "4");
+        assert!(!root.path().join(".model.old").exists());
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn links_inside_the_folder_are_kept_not_followed() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("unpacked");
+        write_dir_atomically(&dir, |t| {
+            write(t, "a", "1")?;
+            // Dangling, and a cycle: neither may fail or hang the sync.
+            std::os::unix::fs::symlink("missing", t.join("dangling")).map_err(FsError::io(t))?;
+            std::os::unix::fs::symlink(".", t.join("cycle")).map_err(FsError::io(t))
+        })
+        .unwrap();
+        assert!(
+            std::fs::symlink_metadata(dir.join("dangling"))
+                .unwrap()
+                .is_symlink()
+        );
+        assert_eq!(std::fs::read_to_string(dir.join("a")).unwrap(), "1");
     }
 }

@@ -2,27 +2,29 @@
 //! destination.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::{FsError, hidden_sibling};
 
 /// Writes the file `path` by letting `fill` create and fill the temporary sibling
-/// `.<name>.tmp-<pid>` (the path it is given), syncing it to disk and renaming it over `path`.
-/// Creates `path`'s parent folders. Readers see the old file or the new one, never part of one;
-/// a failing `fill` (or a failed sync or rename) leaves `path` as it was and removes the
-/// temporary file. The process id in the temporary name keeps two processes writing the same
-/// file from filling one temporary file; the last rename wins.
+/// `.<name>.tmp-<pid>-<n>` (the path it is given), syncing it to disk and renaming it over
+/// `path`. Creates `path`'s parent folders. Readers see the old file or the new one, never part
+/// of one; a failing `fill` (or a failed sync or rename) leaves `path` as it was and removes the
+/// temporary file. The process id and a per-process counter in the temporary name keep two
+/// processes or threads writing the same file from filling one temporary file; the last rename
+/// wins. (A write killed midway leaves its temporary file; nothing reads it.)
 pub fn write_file_atomically<E: From<FsError>>(
     path: &Path,
     fill: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), E> {
-    let tmp = hidden_sibling(path, &format!(".tmp-{}", std::process::id()))?;
+    static WRITES: AtomicU64 = AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, Ordering::Relaxed);
+    let tmp = hidden_sibling(path, &format!(".tmp-{}-{n}", std::process::id()))?;
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(FsError::io(parent))?;
     }
     let result = fill(&tmp).and_then(|()| {
-        std::fs::File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .map_err(FsError::io(&tmp))?;
+        sync_file(&tmp)?;
         std::fs::rename(&tmp, path).map_err(FsError::io(path))?;
         Ok(())
     });
@@ -39,6 +41,16 @@ pub fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> Result<(), FsError> 
     write_file_atomically(path, |tmp| {
         std::fs::write(tmp, bytes).map_err(FsError::io(tmp))
     })
+}
+
+/// Syncs the file `path` to disk, through a handle opened for writing where the file allows it
+/// (Windows flushes only those; an unpacked read-only file is synced through a read handle).
+pub(crate) fn sync_file(path: &Path) -> Result<(), FsError> {
+    let file = match std::fs::OpenOptions::new().write(true).open(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => std::fs::File::open(path),
+        other => other,
+    };
+    file.and_then(|f| f.sync_all()).map_err(FsError::io(path))
 }
 
 /// Syncs the folder holding `path`, so the rename itself survives a power cut. Best effort:

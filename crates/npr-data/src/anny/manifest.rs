@@ -33,9 +33,12 @@ pub struct BenchmarkManifest {
     pub train_poses: usize,
     /// Test poses, the same on the source and every test identity.
     pub test_poses: usize,
-    /// Out-of-distribution poses (another sampler), likewise.
+    /// Out-of-distribution poses (another sampler), likewise (0 in benchmarks made before
+    /// the out-of-distribution sets, as are the other `ood` fields empty).
+    #[serde(default)]
     pub ood_poses: usize,
     /// The out-of-distribution sampler in words.
+    #[serde(default)]
     pub ood_sampler: String,
     /// Every seed of the generation.
     pub seeds: BenchmarkSeeds,
@@ -46,6 +49,7 @@ pub struct BenchmarkManifest {
     /// The source identity in the test poses.
     pub test_source: String,
     /// The source identity in the out-of-distribution poses.
+    #[serde(default)]
     pub ood_source: String,
     /// The test identities, close ones first.
     pub test_identities: Vec<BenchmarkIdentity>,
@@ -61,6 +65,7 @@ pub struct BenchmarkSeeds {
     /// Test identities.
     pub identities: u64,
     /// Out-of-distribution poses.
+    #[serde(default)]
     pub ood: u64,
 }
 
@@ -70,6 +75,7 @@ pub struct BenchmarkIdentity {
     /// The identity in the test poses.
     pub file: String,
     /// The identity in the out-of-distribution poses.
+    #[serde(default)]
     pub ood_file: String,
     /// Its macro parameters.
     pub params: MacroParams,
@@ -147,7 +153,7 @@ impl BenchmarkManifest {
             return Err(DataError::Missing {
                 path,
                 hint: "no body benchmark there; make it with `cargo xtask fetch-data && cargo \
-                       xtask make-body-benchmark --reduced`"
+                       xtask make-body-benchmark --reduced` (about 400 MB)"
                     .into(),
             });
         }
