@@ -2,9 +2,10 @@
 //! process holding it ends, however it ends.
 //!
 //! The trainer, the refinement fits and the diffusion trainings (all in npr-pipeline) each hold
-//! a [`FolderLock`] on their output folder for as long as they may write there, so a second run started on the same
-//! folder is refused instead of interleaving its checkpoints with the first's; the data
-//! unpackers (npr-data) wait for one instead, so two processes never unpack into one folder. The
+//! a [`FolderLock`] on their output folder for as long as they may write there, so a second run
+//! started on the same folder is refused instead of interleaving its checkpoints with the
+//! first's; the data unpackers (npr-data) wait for one instead, so two processes never unpack
+//! into one folder. The
 //! lock is `flock(2)` on the sibling file `.<folder name>.lock` ([`std::fs::File::try_lock`]),
 //! not the file's existence: a run killed by SIGKILL or a power cut leaves the file but not the
 //! lock, and the next run takes it over. The file sits beside the folder, not in it, because

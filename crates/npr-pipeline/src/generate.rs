@@ -235,7 +235,7 @@ mod tests {
         let mut config = NetsConfig::small_rest();
         config.extractor.keypoints = 16;
         config.extractor.mid_points = 64;
-        let config = measured_config(config, Variant::Jacobian, &source).unwrap();
+        let config = measured_config(config, &source).unwrap();
         let model =
             PoseModel::new(PoseNets::new(config, 3, &Device::Cpu).unwrap(), &source).unwrap();
         let poses: Vec<TriMesh> = (0..4)

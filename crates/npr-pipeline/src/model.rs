@@ -42,7 +42,6 @@ struct ModelInfo {
 #[derive(Clone, Debug)]
 pub struct PoseModel {
     nets: PoseNets,
-    variant: Variant,
     source: TargetTemplate,
     source_grads: Option<FaceGradients>,
     provenance: serde_json::Value,
@@ -60,7 +59,6 @@ impl PoseModel {
         };
         Ok(Self {
             nets,
-            variant,
             source,
             source_grads,
             provenance: serde_json::Value::Null,
@@ -72,9 +70,9 @@ impl PoseModel {
         &self.nets
     }
 
-    /// The variant.
+    /// The variant (its networks').
     pub fn variant(&self) -> Variant {
-        self.variant
+        self.nets.config().variant
     }
 
     /// The source template, prepared as a decoding target (reconstruction).
@@ -152,7 +150,7 @@ impl PoseModel {
         target: &TargetTemplate,
         inference: bool,
     ) -> Result<Tensor> {
-        if target.variant() != self.variant {
+        if target.variant() != self.variant() {
             return Err(PipelineError::InvalidArgument {
                 name: "target",
                 message: format!(
@@ -160,7 +158,7 @@ impl PoseModel {
                      build the target with TargetTemplate::new(.., model.variant())",
                     target.name(),
                     target.variant(),
-                    self.variant
+                    self.variant()
                 ),
             });
         }
@@ -187,7 +185,7 @@ impl PoseModel {
     pub fn decode(&self, latent: &PoseLatent, target: &TargetTemplate) -> Result<TriMesh> {
         let mut positions = tensor_points(&self.decode_output(latent, target, true)?)?;
         let template = target.prepared().mesh();
-        if self.variant == Variant::Jacobian {
+        if self.variant() == Variant::Jacobian {
             let mean = mean_point(template.positions());
             positions.iter_mut().for_each(|p| *p += mean);
         }
@@ -225,7 +223,7 @@ impl PoseModel {
             write_obj(tmp.join(SOURCE_FILE), self.source.prepared().original())?;
             let info = ModelInfo {
                 format: MODEL_FORMAT.into(),
-                variant: self.variant,
+                variant: self.variant(),
                 source: self.source.name().into(),
                 provenance: self.provenance.clone(),
             };
@@ -263,13 +261,14 @@ impl PoseModel {
             path: source_path,
             message: format!("the source template does not prepare: {e}; retrain the model"),
         })?;
-        if model.variant != info.variant {
+        if model.variant() != info.variant {
             return Err(PipelineError::BadCheckpoint {
                 path: info_path,
                 message: format!(
                     "{INFO_FILE} says {} but the networks are the {} variant; the folder mixes \
                      two models",
-                    info.variant, model.variant
+                    info.variant,
+                    model.variant()
                 ),
             });
         }
@@ -278,16 +277,12 @@ impl PoseModel {
     }
 }
 
-/// `config` (of `variant`) with its length scales measured on `template` (as given; prepared
-/// here like the source of a [`PoseModel`]): at the rest points the variant tokenizes and
-/// queries ([`Variant::queries`]).
-pub fn measured_config(
-    config: NetsConfig,
-    variant: Variant,
-    template: &TriMesh,
-) -> Result<NetsConfig> {
+/// `config` with its length scales measured on `template` (as given; prepared here like the
+/// source of a [`PoseModel`]): at the rest points its variant tokenizes and queries
+/// ([`Variant::queries`]).
+pub fn measured_config(config: NetsConfig, template: &TriMesh) -> Result<NetsConfig> {
     let prepared = crate::PreparedMesh::new(template)?;
-    Ok(config.with_length_scales_of(&variant.queries(prepared.mesh()))?)
+    Ok(config.with_length_scales_of(&config.variant.queries(prepared.mesh()))?)
 }
 
 /// `#N by 3` tensor → points.

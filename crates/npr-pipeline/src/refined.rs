@@ -201,7 +201,7 @@ mod tests {
     #[test]
     fn stored_refinements_belong_to_their_target() {
         let source = torus(16, 8, 0.3, 0.1, 0.05, 1).unwrap();
-        let config = measured_config(NetsConfig::small(), Variant::Jacobian, &source).unwrap();
+        let config = measured_config(NetsConfig::small(), &source).unwrap();
         let nets = PoseNets::new(config, 3, &Device::Cpu).unwrap();
         // A non-zero last layer of h (as training leaves it), so the decode depends on the
         // latent and the identity check below is not trivially true.

@@ -9,8 +9,9 @@
 //!   (a different stream): the poses to transfer
 //! - `test-NN.poseset`, `NN = 00..`: test identity `NN` at rest (template) and in the same
 //!   `test_poses` poses: the ground truth of transferring `test-source` pose `i` to identity
-//!   `NN` is its pose `i`. Identities `00..close` are drawn with [`CLOSE_SIGMA`](super::CLOSE_SIGMA), the next
-//!   `wide` with [`WIDE_SIGMA`](super::WIDE_SIGMA), from `identity_seed` ([`IdentitySampler`]).
+//!   `NN` is its pose `i`. Identities `00..close` are drawn with
+//!   [`CLOSE_SIGMA`](super::CLOSE_SIGMA), the next `wide` with
+//!   [`WIDE_SIGMA`](super::WIDE_SIGMA), from `identity_seed` ([`IdentitySampler`]).
 //! - `ood-source.poseset`: the default identity in `ood_poses` out-of-distribution poses of
 //!   [`SamplerKind::Wide`] (wider ranges, uniform angles) drawn with `ood_seed`
 //! - `ood-NN.poseset`: test identity `NN` at rest and in the same out-of-distribution poses

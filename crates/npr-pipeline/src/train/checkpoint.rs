@@ -81,7 +81,8 @@ pub(super) fn save(out: &Path, nets: &PoseNets, adam: &Adam, state: &State) -> R
     Ok(())
 }
 
-/// Reads a checkpoint folder's `state.json`, networks and Adam's moments.
+/// Reads a checkpoint folder's `state.json` and networks (Adam's moments are loaded into the
+/// optimizer built on these networks, [`npr_nets::Adam::load`]).
 pub(super) fn load(dir: &Path, device: &Device) -> Result<(State, PoseNets)> {
     let state: State = read_json(&dir.join("state.json"))?;
     let nets = PoseNets::load(&dir.join("nets.safetensors"), device)?;

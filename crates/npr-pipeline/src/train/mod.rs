@@ -161,7 +161,7 @@ impl Trainer {
         // The length scales belong to the model and are measured on its source template, so a
         // resumed run (same template) measures the same ones.
         let options = TrainOptions {
-            config: measured_config(options.config, options.variant(), &template)?,
+            config: measured_config(options.config, &template)?,
             ..options
         };
         let fingerprint = DataFingerprint::of(&data.train);

@@ -48,11 +48,6 @@ impl TrainOptions {
         }
     }
 
-    /// The variant of `config`.
-    pub fn variant(&self) -> Variant {
-        self.config.variant
-    }
-
     /// The learning rate of `step` (0-based).
     pub fn lr_at(&self, step: u64) -> f64 {
         let t = step as f64 / self.steps.max(1) as f64;
