@@ -209,8 +209,9 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
         .with_context(|| format!("loading {}", args.model.display()))?;
     let diffusion = model.load_diffusion(&args.model, &Device::Cpu)?;
     let body = npr_data::embedded::default_body()?;
-    let training = model.training_latents(&args.model, body.train.poses())?;
-    let set = EvalSet::new(&model, &body.test_source, &body.tests, None)?;
+    let training = model.training_latents(&args.model, body.train().poses())?;
+    let test = body.eval().context("the embedded body has test poses")?;
+    let set = EvalSet::new(&model, test, None)?;
 
     let t = Instant::now();
     let options = SampleOptions {
@@ -247,7 +248,7 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
         args.count,
         args.seed,
         set.source_poses().len(),
-        body.train.len()
+        body.train().len()
     );
     println!(
         "memorization: median RMS distance to the nearest training latent (training standard \
@@ -261,7 +262,7 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
 
     let source = model.source();
     let train_prepared: Vec<TriMesh> = body
-        .train
+        .train()
         .poses()
         .iter()
         .map(|p| source.prepared().prepare_pose(p))

@@ -14,12 +14,12 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_data::animals::{ANIMAL_NAMES, AnimalIdentity, animal_set};
-use npr_data::{DataPaths, PoseSet};
+use npr_data::{DataPaths, EvalPoses, PoseSet, TransferSet};
 use npr_eval::{
     ErrorSummary, FeatureStats, Features, Kid, KidOptions, VertexErrors, fid, frechet_distance, kid,
 };
 use npr_nets::SamplingFrame;
-use npr_pipeline::{PoseModel, RunOptions, TargetTemplate, TrainData, Trainer, Variant};
+use npr_pipeline::{PoseModel, RunOptions, TargetTemplate, Trainer, Variant};
 use npr_render::{EvalProtocol, IdentityFrame, Image, Orientation, write_png};
 use npr_vision::classifier::{LabelledImages, Progress, TrainOptions, TrainingData};
 use npr_vision::{Classifier, InceptionV3, ResNet18Config, train_classifier};
@@ -546,12 +546,8 @@ fn train_source(
     };
     let watched = pick(true)?;
     let watched = watched.select(&(0..watched.len().min(4)).collect::<Vec<_>>())?;
-    let data = TrainData {
-        train: pick(false)?,
-        held_out: Some(watched),
-        targets: Vec::new(),
-        out_of_distribution: None,
-    };
+    let data = TransferSet::new(set.name(), pick(false)?)
+        .with_eval(EvalPoses::new(watched, Vec::new())?)?;
     let mut options = npr_pipeline::TrainOptions {
         steps: args.steps,
         seed: args.seed,
@@ -562,7 +558,7 @@ fn train_source(
     println!(
         "{}: training the {variant} model on {} poses ({} vertices), {} steps",
         set.name(),
-        data.train.len(),
+        data.train().len(),
         set.vertex_count(),
         args.steps
     );

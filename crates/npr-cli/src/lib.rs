@@ -35,6 +35,7 @@ use clap::{Parser, Subcommand};
 
 pub mod generate;
 pub mod pictures;
+pub mod protocol;
 pub mod refine;
 pub mod render;
 pub mod report;

@@ -3,28 +3,21 @@
 use std::path::Path;
 
 use anyhow::Result;
-use npr_geom::TriMesh;
-use npr_pipeline::{EvalSet, PoseModel, TrainData};
+use npr_data::EvalPoses;
+use npr_pipeline::protocol::colors::{REFERENCE, RESULT, SOURCE};
+use npr_pipeline::{EvalSet, PoseModel};
 use npr_render::{Framing, GridOptions, Orientation, Panel, View, render_grid, write_png};
 
-/// Colours: source poses grey-blue, references green, results orange.
-const SOURCE: [u8; 3] = [150, 170, 200];
-const REFERENCE: [u8; 3] = [140, 190, 140];
-const RESULT: [u8; 3] = [235, 160, 90];
-
 /// Rows of (source pose, its reconstruction, then per target: reference, transfer) for the
-/// first `poses` held-out poses, written as a PNG.
-pub fn transfer_grid(model: &PoseModel, data: &TrainData, path: &Path) -> Result<()> {
-    let Some(held_out) = &data.held_out else {
-        return Ok(());
-    };
+/// first four of `held_out`, written as a PNG.
+pub fn transfer_grid(model: &PoseModel, held_out: &EvalPoses, path: &Path) -> Result<()> {
     let shown: Vec<usize> = (0..held_out.len().min(4)).collect();
-    let set = EvalSet::new(model, held_out, &data.targets, Some(&shown))?;
+    let set = EvalSet::new(model, held_out, Some(&shown))?;
     write_rows(&decoded_rows(model, &set)?, View::Front, path)
 }
 
 /// A row of captioned, coloured meshes.
-pub type Row = Vec<(TriMesh, String, [u8; 3])>;
+pub use npr_pipeline::protocol::PictureRow as Row;
 
 /// Renders rows of meshes seen from `view` (Y up, each row framed together) to `path`.
 pub fn write_rows(rows: &[Row], view: View, path: &Path) -> Result<()> {

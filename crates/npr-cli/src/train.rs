@@ -9,11 +9,9 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use npr_data::{PoseFileOptions, open_poses};
+use npr_data::{EvalPoses, PoseFileOptions, TransferSet, open_poses};
 use npr_nets::{NetsConfig, SamplingFrame};
-use npr_pipeline::{
-    EvalPoses, RunOptions, TrainData, TrainOptions, TrainProgress, Trainer, Variant, describe,
-};
+use npr_pipeline::{RunOptions, TrainOptions, TrainProgress, Trainer, Variant, describe};
 
 /// Options of `npr train` and `cargo xtask train-identity`.
 #[derive(Args, Debug, Clone)]
@@ -111,34 +109,21 @@ fn pose_options(args: &TrainArgs) -> PoseFileOptions {
 }
 
 /// The training data named by the arguments.
-pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
+pub fn train_data(args: &TrainArgs) -> Result<TransferSet> {
     let Some(path) = &args.poses else {
         let body = npr_data::embedded::default_body()?;
-        let train = match &args.train_poses {
+        return Ok(match &args.train_poses {
             Some(path) => {
                 let set = open_poses(path, &pose_options(args))?;
-                body.train
-                    .template()
-                    .check_same_connectivity(set.template())
-                    .with_context(|| {
-                        format!(
-                            "--train-poses {}: not the embedded body's topology ({} vertices)",
-                            path.display(),
-                            body.train.vertex_count()
-                        )
-                    })?;
-                set
+                let vertices = body.train().vertex_count();
+                body.with_train(set).with_context(|| {
+                    format!(
+                        "--train-poses {}: not the embedded body's topology ({vertices} vertices)",
+                        path.display()
+                    )
+                })?
             }
-            None => body.train,
-        };
-        return Ok(TrainData {
-            train,
-            held_out: Some(body.test_source),
-            targets: body.tests,
-            out_of_distribution: Some(EvalPoses {
-                source: body.ood_source,
-                targets: body.ood_tests,
-            }),
+            None => body,
         });
     };
     let set = open_poses(path, &pose_options(args))?;
@@ -151,14 +136,12 @@ pub fn train_data(args: &TrainArgs) -> Result<TrainData> {
         );
     }
     let n = set.len() - args.held_out;
-    let held_out = (args.held_out > 0)
-        .then(|| set.select(&(n..set.len()).collect::<Vec<_>>()))
-        .transpose()?;
-    Ok(TrainData {
-        train: set.select(&(0..n).collect::<Vec<_>>())?,
-        held_out,
-        targets: Vec::new(),
-        out_of_distribution: None,
+    let data = TransferSet::new(set.name(), set.select(&(0..n).collect::<Vec<_>>())?);
+    Ok(if args.held_out > 0 {
+        let held_out = set.select(&(n..set.len()).collect::<Vec<_>>())?;
+        data.with_eval(EvalPoses::new(held_out, Vec::new())?)?
+    } else {
+        data
     })
 }
 
@@ -186,12 +169,12 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
         "training the {} variant on {} ({} poses, {} vertices, {} faces; {} held out, {} targets), \
          {} steps, seed {}, into {}",
         args.variant,
-        data.train.name(),
-        data.train.len(),
-        data.train.vertex_count(),
-        data.train.face_count(),
-        data.held_out.as_ref().map_or(0, |s| s.len()),
-        data.targets.len(),
+        data.train().name(),
+        data.train().len(),
+        data.train().vertex_count(),
+        data.train().face_count(),
+        data.eval().map_or(0, EvalPoses::len),
+        data.eval().map_or(0, |e| e.targets().len()),
         options.steps,
         options.seed,
         out.display()
@@ -221,19 +204,19 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
     println!("model:       {}", summary.model_dir.display());
     println!("log:         {}", trainer.log_path().display());
     println!("checkpoints: {}", out.join("checkpoints").display());
-    if data.held_out.is_some() {
+    if let Some(held_out) = data.held_out()? {
         let picture = out.join("transfer.png");
-        crate::pictures::transfer_grid(trainer.model(), &data, &picture)?;
+        crate::pictures::transfer_grid(trainer.model(), &held_out, &picture)?;
         println!("pictures:    {}", picture.display());
     }
     Ok(out)
 }
 
 /// `body` for the embedded default, else the pose set's name.
-fn run_name(args: &TrainArgs, data: &TrainData) -> String {
+fn run_name(args: &TrainArgs, data: &TransferSet) -> String {
     match &args.poses {
-        None => "body".into(),
-        Some(_) => data.train.name().into(),
+        None => npr_data::embedded::BODY_SET.into(),
+        Some(_) => data.train().name().into(),
     }
 }
 
@@ -278,8 +261,14 @@ impl TrainBar {
     /// A bar at the trainer's current step; `bar: false` hides it (evaluation lines are then
     /// printed plainly), `lines: false` prints no evaluation lines.
     pub fn new(trainer: &Trainer, bar: bool, lines: bool) -> Self {
+        Self::at(trainer.step(), trainer.options().steps, bar, lines)
+    }
+
+    /// A bar at `step` of `steps` (a training announced by
+    /// [`ProtocolEvent::TrainingStarted`](npr_pipeline::protocol::ProtocolEvent)).
+    pub fn at(step: u64, steps: u64, bar: bool, lines: bool) -> Self {
         let bar = if bar {
-            ProgressBar::new(trainer.options().steps)
+            ProgressBar::new(steps)
         } else {
             ProgressBar::hidden()
         };
@@ -289,7 +278,7 @@ impl TrainBar {
             )
             .expect("valid template"),
         );
-        bar.set_position(trainer.step());
+        bar.set_position(step);
         bar.reset_eta();
         Self { bar, lines }
     }

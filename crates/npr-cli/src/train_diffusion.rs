@@ -59,7 +59,7 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
     let poses = match &args.poses {
         Some(path) => open_poses(path, &PoseFileOptions::default())
             .with_context(|| format!("reading the training poses {}", path.display()))?,
-        None => npr_data::embedded::default_body()?.train,
+        None => npr_data::embedded::default_body()?.train().clone(),
     };
     let config = match args.config.as_str() {
         "small" => DiffusionConfig::small(),

@@ -20,7 +20,7 @@ fn model_dir(root: &Path) -> PathBuf {
         &Device::Cpu,
     )
     .unwrap();
-    let model = PoseModel::new(nets, body.train.template()).unwrap();
+    let model = PoseModel::new(nets, body.train().template()).unwrap();
     let dir = root.join("model");
     model.save(&dir).unwrap();
     dir

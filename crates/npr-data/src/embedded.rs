@@ -14,6 +14,10 @@
 //! | `ood-source.poseset.gz` | default identity at rest | the first [`OOD_POSES`] out-of-distribution poses ([`SamplerKind::Wide`]) |
 //! | `ood-00.poseset.gz`, `ood-10.poseset.gz` | test identities 00 and 10 at rest | the same out-of-distribution poses (ground truth) |
 //!
+//! [`default_body`] returns them as one [`TransferSet`] named [`BODY_SET`]: training on
+//! `train`, evaluating on the test poses (all held out) with the two identities as references,
+//! and on the out-of-distribution poses likewise.
+//!
 //! `identities.json` lists the seeds and the two identities' parameters.
 //! `cargo xtask make-body-benchmark --assets` regenerates it all. With the feature
 //! `embedded-body` (default) the seven caches are compiled into the crate and
@@ -27,7 +31,7 @@ use crate::anny::benchmark::{
     BenchmarkConfig, BenchmarkPoses, Resolution, WrittenFile, ood_stem, test_stem,
 };
 use crate::anny::{AnnyModel, SamplerKind};
-use crate::{DataError, PoseSet, Result};
+use crate::{DataError, EvalPoses, PoseSet, Result, TransferSet};
 
 /// Training poses stored.
 pub const TRAIN_POSES: usize = 64;
@@ -37,23 +41,8 @@ pub const TEST_POSES: usize = 16;
 pub const OOD_POSES: usize = 16;
 /// Test identities stored (indices into the benchmark's 40).
 pub const TEST_IDENTITIES: [usize; 2] = [0, 10];
-
-/// The embedded body sets.
-#[derive(Clone, Debug)]
-pub struct EmbeddedBody {
-    /// Default identity: rest template and [`TRAIN_POSES`] training poses.
-    pub train: PoseSet,
-    /// Default identity in the [`TEST_POSES`] test poses (the poses to transfer).
-    pub test_source: PoseSet,
-    /// For each of [`TEST_IDENTITIES`]: the identity at rest and in the same test poses.
-    pub tests: Vec<PoseSet>,
-    /// Default identity in the [`OOD_POSES`] out-of-distribution poses (wider joint ranges,
-    /// uniform angles: poses the model never trained on).
-    pub ood_source: PoseSet,
-    /// For each of [`TEST_IDENTITIES`]: the identity at rest and in the same
-    /// out-of-distribution poses (the ground truth of transferring `ood_source`).
-    pub ood_tests: Vec<PoseSet>,
-}
+/// The name of the embedded body's [`TransferSet`].
+pub const BODY_SET: &str = "body";
 
 fn gz_path(dir: &Path, stem: &str) -> PathBuf {
     dir.join(format!("{stem}.poseset.gz"))
@@ -99,7 +88,7 @@ mod files {
 /// The embedded body, decoded from the files compiled into the crate (`assets/body/` of the
 /// repository when it was built; feature `embedded-body`).
 #[cfg(feature = "embedded-body")]
-pub fn default_body() -> Result<EmbeddedBody> {
+pub fn default_body() -> Result<TransferSet> {
     assemble(|stem| {
         let (_, bytes) = files::SETS
             .iter()
@@ -111,7 +100,7 @@ pub fn default_body() -> Result<EmbeddedBody> {
 
 /// Loads the sets from a folder laid out as `assets/body/` (for example one that
 /// [`write_default_body`] wrote).
-pub fn load_from(dir: &Path) -> Result<EmbeddedBody> {
+pub fn load_from(dir: &Path) -> Result<TransferSet> {
     assemble(|stem| {
         let path = gz_path(dir, stem);
         if !path.is_file() {
@@ -127,20 +116,19 @@ pub fn load_from(dir: &Path) -> Result<EmbeddedBody> {
 }
 
 /// The body's sets, each read by `read(stem)`.
-fn assemble(read: impl Fn(&str) -> Result<PoseSet>) -> Result<EmbeddedBody> {
+fn assemble(read: impl Fn(&str) -> Result<PoseSet>) -> Result<TransferSet> {
     let identities = |stem: fn(usize) -> String| {
         TEST_IDENTITIES
             .iter()
             .map(|&i| read(&stem(i)))
             .collect::<Result<_>>()
     };
-    Ok(EmbeddedBody {
-        train: read("train")?,
-        test_source: read("test-source")?,
-        tests: identities(test_stem)?,
-        ood_source: read("ood-source")?,
-        ood_tests: identities(ood_stem)?,
-    })
+    TransferSet::new(BODY_SET, read("train")?)
+        .with_eval(EvalPoses::new(
+            read("test-source")?,
+            identities(test_stem)?,
+        )?)?
+        .with_out_of_distribution(EvalPoses::new(read("ood-source")?, identities(ood_stem)?)?)
 }
 
 /// The set with every coordinate rounded to the nearest f32.

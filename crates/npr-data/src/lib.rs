@@ -4,6 +4,9 @@
 //! and N posed variations in the template's vertex order, sharing its
 //! [`FaceList`](npr_geom::FaceList).
 //!
+//! - [`TransferSet`]: a source identity's training poses and the poses transfers are measured
+//!   on ([`EvalPoses`]: the same poses on target identities as references), the shape of every
+//!   data set that trains and evaluates a model
 //! - [`PoseSet`] constructors: a folder of OBJs, a glTF animation, generated meshes;
 //!   [`open_poses`] and [`open_template`]: the one door for the inputs a user names
 //! - [`cache`]: a checksummed little-endian binary cache, written atomically
@@ -44,6 +47,7 @@ mod error;
 mod naming;
 mod open;
 mod pose_set;
+mod transfer_set;
 
 pub mod animals;
 pub mod anny;
@@ -60,3 +64,4 @@ pub use naming::{first_number, natural_cmp};
 pub use open::{InputKind, PoseFileOptions, input_stem, open_poses, open_template};
 pub use paths::DataPaths;
 pub use pose_set::{PoseSet, list_obj_files};
+pub use transfer_set::{EvalPoses, TransferSet};

@@ -11,44 +11,46 @@ use common::model;
 #[test]
 fn embedded_body_loads() {
     let body = default_body().unwrap();
-    assert_eq!(body.train.len(), TRAIN_POSES);
-    assert_eq!(body.test_source.len(), TEST_POSES);
-    assert_eq!(body.tests.len(), TEST_IDENTITIES.len());
-    let faces = body.train.template().faces();
-    assert_eq!(body.train.vertex_count(), 1229);
-    for set in [&body.test_source].into_iter().chain(&body.tests) {
+    let (test, ood) = (body.eval().unwrap(), body.out_of_distribution().unwrap());
+    assert!(body.held_out_marks().iter().all(|&h| h));
+    assert_eq!(body.train().len(), TRAIN_POSES);
+    assert_eq!(test.source().len(), TEST_POSES);
+    assert_eq!(test.targets().len(), TEST_IDENTITIES.len());
+    let faces = body.train().template().faces();
+    assert_eq!(body.train().vertex_count(), 1229);
+    for set in [test.source()].into_iter().chain(test.targets()) {
         assert_eq!(set.len(), TEST_POSES);
         assert_eq!(set.template().faces(), faces);
     }
-    assert_eq!(body.ood_tests.len(), TEST_IDENTITIES.len());
-    for set in [&body.ood_source].into_iter().chain(&body.ood_tests) {
+    assert_eq!(ood.targets().len(), TEST_IDENTITIES.len());
+    for set in [ood.source()].into_iter().chain(ood.targets()) {
         assert_eq!(set.len(), OOD_POSES);
         assert_eq!(set.template().faces(), faces);
     }
     // The out-of-distribution sets: the same identities at rest, in other poses.
     assert_eq!(
-        body.ood_source.template().positions(),
-        body.train.template().positions()
+        ood.source().template().positions(),
+        body.train().template().positions()
     );
-    for (ood, test) in body.ood_tests.iter().zip(&body.tests) {
+    for (ood, test) in ood.targets().iter().zip(test.targets()) {
         assert_eq!(ood.template().positions(), test.template().positions());
         assert_ne!(ood.poses()[0].positions(), test.poses()[0].positions());
     }
     assert_eq!(
-        body.train.template().positions(),
-        body.test_source.template().positions()
+        body.train().template().positions(),
+        test.source().template().positions()
     );
     // Test identities differ from the default and from each other.
     assert_ne!(
-        body.tests[0].template().positions(),
-        body.train.template().positions()
+        test.targets()[0].template().positions(),
+        body.train().template().positions()
     );
     assert_ne!(
-        body.tests[0].template().positions(),
-        body.tests[1].template().positions()
+        test.targets()[0].template().positions(),
+        test.targets()[1].template().positions()
     );
     // A human-sized body in decimetres (y up).
-    let h = body.train.template().bounding_box().extent().y;
+    let h = body.train().template().bounding_box().extent().y;
     assert!(h > 15.0 && h < 18.0, "{h}");
 }
 
@@ -58,6 +60,7 @@ fn embedded_body_loads() {
 fn embedded_poses_match_the_samplers() {
     let Some(m) = model() else { return };
     let body = default_body().unwrap();
+    let (test, ood) = (body.eval().unwrap(), body.out_of_distribution().unwrap());
     let config = BenchmarkConfig {
         test_poses: TEST_POSES,
         ood_poses: OOD_POSES,
@@ -67,8 +70,8 @@ fn embedded_poses_match_the_samplers() {
     let resolution = Resolution::of(m, &config).unwrap();
     let default = MacroParams::default();
     for (committed, rotations) in [
-        (&body.test_source, config.test_rotations(m).unwrap()),
-        (&body.ood_source, config.ood_rotations(m).unwrap()),
+        (test.source(), config.test_rotations(m).unwrap()),
+        (ood.source(), config.ood_rotations(m).unwrap()),
     ] {
         let fresh = resolution
             .posed_set(m, "fresh", &default, &rotations)
@@ -94,10 +97,15 @@ fn compiled_in_sets_are_the_committed_files() {
         default_body().unwrap(),
         npr_data::embedded::load_from(&dir).unwrap(),
     );
-    let sets = |b: &npr_data::embedded::EmbeddedBody| {
-        let mut all = vec![b.train.clone(), b.test_source.clone(), b.ood_source.clone()];
-        all.extend(b.tests.iter().cloned());
-        all.extend(b.ood_tests.iter().cloned());
+    let sets = |b: &npr_data::TransferSet| {
+        let (test, ood) = (b.eval().unwrap(), b.out_of_distribution().unwrap());
+        let mut all = vec![
+            b.train().clone(),
+            test.source().clone(),
+            ood.source().clone(),
+        ];
+        all.extend(test.targets().iter().cloned());
+        all.extend(ood.targets().iter().cloned());
         all
     };
     for (a, b) in sets(&built).iter().zip(sets(&files)) {

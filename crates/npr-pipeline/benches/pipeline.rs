@@ -6,16 +6,16 @@ use std::time::Duration;
 
 use candle_core::Device;
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_pipeline::{TargetTemplate, TrainData, TrainOptions, Trainer, Variant};
+use npr_data::TransferSet;
+use npr_pipeline::{TargetTemplate, TrainOptions, Trainer, Variant};
 
 fn pipeline(c: &mut Criterion) {
     let body = npr_data::embedded::default_body().expect("assets/body is committed");
-    let data = TrainData {
-        train: body.train.select(&(0..8).collect::<Vec<_>>()).unwrap(),
-        held_out: None,
-        targets: Vec::new(),
-        out_of_distribution: None,
-    };
+    let data = TransferSet::new(
+        "body",
+        body.train().select(&(0..8).collect::<Vec<_>>()).unwrap(),
+    );
+    let test = body.eval().expect("the embedded body has test poses");
     let out = tempfile::tempdir().unwrap();
     let mut group = c.benchmark_group("pipeline_small_body");
     group
@@ -33,13 +33,13 @@ fn pipeline(c: &mut Criterion) {
             b.iter(|| trainer.train_step().unwrap())
         });
         let model = trainer.model().clone();
-        let target = TargetTemplate::new(body.tests[0].template(), variant).unwrap();
-        let pose = &body.test_source.poses()[0];
+        let target = TargetTemplate::new(test.targets()[0].template(), variant).unwrap();
+        let pose = &test.source().poses()[0];
         group.bench_function(format!("transfer_{variant}"), |b| {
             b.iter(|| model.transfer(pose, &target).unwrap())
         });
         group.bench_function(format!("prepare_target_{variant}"), |b| {
-            b.iter(|| TargetTemplate::new(body.tests[0].template(), variant).unwrap())
+            b.iter(|| TargetTemplate::new(test.targets()[0].template(), variant).unwrap())
         });
     }
     group.finish();

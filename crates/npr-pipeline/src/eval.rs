@@ -1,6 +1,6 @@
 //! Evaluation of a model on held-out source poses and on target identities with references.
 
-use npr_data::PoseSet;
+use npr_data::{EvalPoses, PoseSet};
 use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
 use npr_geom::TriMesh;
 use npr_refine::Refinement;
@@ -40,42 +40,25 @@ pub struct EvalSet {
 }
 
 impl EvalSet {
-    /// Prepares `source` (poses of the model's source template) and `targets` (each a target
-    /// template with the same poses as references, pose-wise aligned with `source`), restricted
-    /// to the pose indices `poses` (all when `None`).
-    pub fn new(
-        model: &PoseModel,
-        source: &PoseSet,
-        targets: &[PoseSet],
-        poses: Option<&[usize]>,
-    ) -> Result<Self> {
-        let all: Vec<usize> = (0..source.len()).collect();
-        let poses = poses.unwrap_or(&all);
+    /// Prepares `poses` (poses of the model's source template, and each target template in
+    /// the same poses as references), restricted to the pose indices `picked` (all when
+    /// `None`).
+    pub fn new(model: &PoseModel, poses: &EvalPoses, picked: Option<&[usize]>) -> Result<Self> {
+        let all: Vec<usize> = (0..poses.len()).collect();
+        let picked = picked.unwrap_or(&all);
         let source_prepared = model.source().prepared();
-        let source_poses = pick(source, poses)?
+        let source_poses = pick(poses.source(), picked)?
             .into_iter()
             .map(|p| source_prepared.prepare_pose(p))
             .collect::<Result<_>>()?;
-        let targets = targets
+        let targets = poses
+            .targets()
             .iter()
             .map(|set| {
-                if set.len() != source.len() {
-                    return Err(PipelineError::InvalidArgument {
-                        name: "evaluation targets",
-                        message: format!(
-                            "{} has {} reference poses but the source set {} has {}; references \
-                             must be the source poses on the target, in the same order",
-                            set.name(),
-                            set.len(),
-                            source.name(),
-                            source.len()
-                        ),
-                    });
-                }
                 let mut template = set.template().clone();
                 template.set_name(set.name());
                 let prepared = PreparedMesh::new(&template)?;
-                let references = pick(set, poses)?
+                let references = pick(set, picked)?
                     .into_iter()
                     .map(|p| prepared.prepare_pose(p))
                     .collect::<Result<_>>()?;

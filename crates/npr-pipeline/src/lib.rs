@@ -12,6 +12,9 @@
 //!   which a killed run resumes with exactly the result of an uninterrupted one.
 //! - [`EvalSet`]: PMD of reconstructions and transfers against references, next to the
 //!   no-transfer floor.
+//! - [`protocol`]: the evaluation protocols behind docs/results.md ([`protocol::body_protocol`],
+//!   [`protocol::animal_protocol`]) on a [`TransferSet`](npr_data::TransferSet), each returning a
+//!   typed report with its markdown table and picture rows.
 //! - Refinement (npr-refine, Sec. 3.4): [`PoseModel::fit_refinement`] fits α for one target and
 //!   stores it in the model folder under [`REFINED_DIR`]`/<target>/`;
 //!   [`PoseModel::load_refinement`] and [`PoseModel::transfer_refined`] use it, refusing an α
@@ -56,6 +59,7 @@ mod eval;
 mod generate;
 mod model;
 mod prepared;
+pub mod protocol;
 mod refined;
 mod resume;
 mod target;
@@ -72,6 +76,5 @@ pub use refined::{REFINED_DIR, safe_file_name};
 pub use resume::Resume;
 pub use target::TargetTemplate;
 pub use train::{
-    EvalPoses, LogLine, RunOptions, STATE_FORMAT, TrainData, TrainOptions, TrainProgress,
-    TrainSummary, Trainer, describe,
+    LogLine, RunOptions, STATE_FORMAT, TrainOptions, TrainProgress, TrainSummary, Trainer, describe,
 };

@@ -4,21 +4,19 @@
 use std::path::Path;
 
 use candle_core::Device;
-use npr_data::PoseSet;
+use npr_data::{PoseSet, TransferSet};
 use npr_pipeline::{
-    LogLine, PipelineError, PoseModel, RunOptions, TrainData, TrainOptions, TrainProgress, Trainer,
-    Variant,
+    LogLine, PipelineError, PoseModel, RunOptions, TrainOptions, TrainProgress, Trainer, Variant,
 };
 
-fn data() -> TrainData {
+fn data() -> TransferSet {
     let body = npr_data::embedded::default_body().expect("assets/body is committed");
     let first = |set: &PoseSet, n: usize| set.select(&(0..n).collect::<Vec<_>>()).unwrap();
-    TrainData {
-        train: first(&body.train, 6),
-        held_out: Some(first(&body.test_source, 2)),
-        targets: body.tests.iter().map(|t| first(t, 2)).collect(),
-        out_of_distribution: None,
-    }
+    let train = first(body.train(), 6);
+    let watched = body.watched(2, None).unwrap();
+    TransferSet::new("body", train)
+        .with_eval(watched.eval().unwrap().clone())
+        .unwrap()
 }
 
 fn options(variant: Variant) -> TrainOptions {
@@ -105,7 +103,7 @@ fn killed_run_resumes_bit_for_bit() {
     assert_eq!((summary.resumed_from, summary.steps), (2, 6));
     // Every evaluated transfer is also checked face by face for inverted faces.
     let eval = summary.last.as_ref().and_then(|l| l.eval.as_ref()).unwrap();
-    let faces = data.train.face_count();
+    let faces = data.train().face_count();
     assert_eq!(eval.reconstruction_flips.meshes, 2);
     assert_eq!(eval.reconstruction_flips.total.faces, 2 * faces);
     for t in &eval.targets {
@@ -159,8 +157,10 @@ fn resuming_with_other_options_is_refused() {
     assert_eq!(fresh.resumed_from(), 0);
     drop(fresh);
     // Other data is refused too.
-    let mut less = data.clone();
-    less.train = less.train.select(&[0, 1, 2]).unwrap();
+    let less = data
+        .clone()
+        .with_train(data.train().select(&[0, 1, 2]).unwrap())
+        .unwrap();
     let err = Trainer::new(&less, opts, &out, false, &Device::Cpu).unwrap_err();
     assert!(
         matches!(err, PipelineError::ResumeMismatch { field: "data", .. }),
@@ -184,14 +184,20 @@ fn model_folder_round_trips_and_transfers_identically() {
     let model = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();
     assert_eq!(model.variant(), Variant::Jacobian);
     assert_eq!(model.provenance()["steps"], 2);
-    let target =
-        npr_pipeline::TargetTemplate::new(data.targets[0].template(), Variant::Jacobian).unwrap();
-    let pose = &data.held_out.as_ref().unwrap().poses()[0];
+    let target = npr_pipeline::TargetTemplate::new(
+        data.eval().unwrap().targets()[0].template(),
+        Variant::Jacobian,
+    )
+    .unwrap();
+    let pose = &data.eval().unwrap().source().poses()[0];
     let a = model.transfer(pose, &target).unwrap();
     let again = PoseModel::load(&summary.model_dir, &Device::Cpu).unwrap();
     let b = again.transfer(pose, &target).unwrap();
     assert_eq!(a.positions(), b.positions());
-    assert_eq!(a.vertex_count(), data.targets[0].vertex_count());
+    assert_eq!(
+        a.vertex_count(),
+        data.eval().unwrap().targets()[0].vertex_count()
+    );
 
     let err = PoseModel::load(root.path(), &Device::Cpu).unwrap_err();
     assert!(err.to_string().contains("not a model folder"), "{err}");

@@ -6,10 +6,11 @@ use npr_geom::{DVec3, TriMesh};
 use npr_nets::{NetsConfig, PoseNets};
 use npr_pipeline::{PipelineError, PoseModel, TargetTemplate, Variant};
 
-fn model(variant: Variant) -> (PoseModel, npr_data::embedded::EmbeddedBody) {
+fn model(variant: Variant) -> (PoseModel, npr_data::EvalPoses) {
     let body = npr_data::embedded::default_body().unwrap();
     let nets = PoseNets::new(NetsConfig::small().with_variant(variant), 3, &Device::Cpu).unwrap();
-    (PoseModel::new(nets, body.train.template()).unwrap(), body)
+    let model = PoseModel::new(nets, body.train().template()).unwrap();
+    (model, body.eval().unwrap().clone())
 }
 
 fn moved(mesh: &TriMesh, scale: f64, offset: DVec3) -> TriMesh {
@@ -24,13 +25,13 @@ fn moved(mesh: &TriMesh, scale: f64, offset: DVec3) -> TriMesh {
 #[test]
 fn results_follow_the_target_into_its_own_frame() {
     for variant in Variant::ALL {
-        let (model, body) = model(variant);
-        let template = body.tests[0].template();
+        let (model, test) = model(variant);
+        let template = test.targets()[0].template();
         let offset = DVec3::new(3.0, -1.0, 0.5);
         let here = TargetTemplate::new(template, variant).unwrap();
         let there = TargetTemplate::new(&moved(template, 2.5, offset), variant).unwrap();
         // Normalization makes transfer equivariant: the moved target gets the moved result.
-        let pose = &body.test_source.poses()[1];
+        let pose = &test.source().poses()[1];
         let a = model.transfer(pose, &here).unwrap();
         let b = model.transfer(pose, &there).unwrap();
         let worst = a
@@ -46,9 +47,9 @@ fn results_follow_the_target_into_its_own_frame() {
 
 #[test]
 fn bad_inputs_are_refused_with_names() {
-    let (model, body) = model(Variant::Jacobian);
-    let target = TargetTemplate::new(body.tests[0].template(), Variant::Vertex).unwrap();
-    let latent = model.extract(&body.test_source.poses()[0]).unwrap();
+    let (model, test) = model(Variant::Jacobian);
+    let target = TargetTemplate::new(test.targets()[0].template(), Variant::Vertex).unwrap();
+    let latent = model.extract(&test.source().poses()[0]).unwrap();
     let err = model.decode(&latent, &target).unwrap_err();
     assert!(
         matches!(err, PipelineError::InvalidArgument { name: "target", .. }),
@@ -96,7 +97,7 @@ fn saving_keeps_products_of_the_same_networks_only() {
     )
     .unwrap();
     let body = npr_data::embedded::default_body().unwrap();
-    PoseModel::new(other, body.train.template())
+    PoseModel::new(other, body.train().template())
         .unwrap()
         .save(&folder)
         .unwrap();

@@ -150,6 +150,17 @@ pub struct FitOptions {
     pub seed: u64,
 }
 
+/// The fit as the reports state it: steps, batch, learning rate, loss weights.
+impl std::fmt::Display for FitOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} steps of batch {} at lr {:e}, λ_lap {} λ_edge {} λ_reg {}",
+            self.steps, self.batch, self.lr, self.loss.lap, self.loss.edge, self.loss.reg
+        )
+    }
+}
+
 impl FitOptions {
     /// The default fit for latents of `nets`.
     pub fn for_nets(nets: &NetsConfig) -> Self {
@@ -184,6 +195,15 @@ impl FitOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fit_states_its_steps_batch_rate_and_weights() {
+        let options = FitOptions::for_nets(&NetsConfig::small());
+        assert_eq!(
+            options.to_string(),
+            "200 steps of batch 2 at lr 1e-4, λ_lap 1 λ_edge 1 λ_reg 0.05"
+        );
+    }
 
     #[test]
     fn defaults_are_valid_and_bad_values_are_named() {

@@ -36,7 +36,9 @@ use super::retopology::{REDUCED_TOPOLOGY, Retopology};
 use super::rig::Joints;
 use crate::{DataError, PoseSet, Result};
 
-pub use super::manifest::{BenchmarkIdentity, BenchmarkManifest, BenchmarkSeeds, MANIFEST_FILE};
+pub use super::manifest::{
+    BENCHMARK_SET, BenchmarkIdentity, BenchmarkManifest, BenchmarkSeeds, MANIFEST_FILE,
+};
 
 /// File extension of the benchmark's pose caches.
 pub const EXTENSION: &str = "poseset";

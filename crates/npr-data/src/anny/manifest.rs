@@ -11,10 +11,13 @@ use super::identity_sampler::{CLOSE_SIGMA, WIDE_SIGMA};
 use super::macros::MacroParams;
 use super::pose_sampler::SamplerKind;
 use super::retopology::REDUCED_TOPOLOGY;
-use crate::{DataError, Result};
+use crate::{DataError, EvalPoses, PoseSet, Result, TransferSet};
 
 /// The manifest's file name inside a benchmark folder.
 pub const MANIFEST_FILE: &str = "benchmark.json";
+
+/// The name of a benchmark's [`TransferSet`] ([`BenchmarkManifest::transfer_set`]).
+pub const BENCHMARK_SET: &str = "body-benchmark";
 
 /// The manifest of a body benchmark folder. File names are relative to the folder.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -165,5 +168,30 @@ impl BenchmarkManifest {
                 format!("not a body benchmark manifest: {e}; make the benchmark again"),
             )
         })
+    }
+
+    /// The benchmark in `dir` as one transfer set named `body-benchmark`: the source
+    /// identity's training poses, its test poses (all held out) with every test identity in
+    /// them as references, in the manifest's order (close first), and, when
+    /// `out_of_distribution` and the benchmark has them, the out-of-distribution poses likewise.
+    /// Fails naming the file that is missing or unreadable.
+    pub fn transfer_set(&self, dir: &Path, out_of_distribution: bool) -> Result<TransferSet> {
+        let load = |file: &str| PoseSet::read_cache(dir.join(file));
+        let targets = |file: fn(&BenchmarkIdentity) -> &str| {
+            self.test_identities
+                .iter()
+                .map(|identity| load(file(identity)))
+                .collect::<Result<Vec<_>>>()
+        };
+        let mut set = TransferSet::new(BENCHMARK_SET, load(&self.train)?).with_eval(
+            EvalPoses::new(load(&self.test_source)?, targets(|i| &i.file)?)?,
+        )?;
+        if out_of_distribution && self.ood_poses > 0 {
+            set = set.with_out_of_distribution(EvalPoses::new(
+                load(&self.ood_source)?,
+                targets(|i| &i.ood_file)?,
+            )?)?;
+        }
+        Ok(set)
     }
 }

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use candle_core::{Device, Tensor};
-use npr_data::PoseSet;
+use npr_data::TransferSet;
 use npr_fs::FolderLock;
 use npr_nets::{Adam, ExtractorPlan, PoseLatent, PoseNets, Tokens};
 use rand::SeedableRng;
@@ -30,31 +30,6 @@ use crate::eval::{EvalReport, EvalSet};
 use crate::model::{mean_point, measured_config, points_tensor};
 use crate::{PipelineError, PoseModel, Result, Variant};
 use checkpoint::DataFingerprint;
-
-/// What to train on: a source identity's poses, optional held-out poses of the same template,
-/// and optional targets whose references are the held-out poses on them.
-#[derive(Clone, Debug)]
-pub struct TrainData {
-    /// The source template and its training poses (own frame).
-    pub train: PoseSet,
-    /// Held-out poses of the same template, evaluated periodically.
-    pub held_out: Option<PoseSet>,
-    /// Target identities with the held-out poses as references (pose-wise aligned).
-    pub targets: Vec<PoseSet>,
-    /// Poses from another distribution than the training poses (another sampler), evaluated
-    /// beside the held-out poses so generalization is measured, not assumed.
-    pub out_of_distribution: Option<EvalPoses>,
-}
-
-/// Source poses of the training template to evaluate on, with target identities in the same
-/// poses as references (pose-wise aligned; may be empty).
-#[derive(Clone, Debug)]
-pub struct EvalPoses {
-    /// The source template in the poses.
-    pub source: PoseSet,
-    /// Target identities in the same poses.
-    pub targets: Vec<PoseSet>,
-}
 
 /// What [`Trainer::run_until`] tells its progress callback.
 #[derive(Clone, Copy, Debug)]
@@ -142,29 +117,30 @@ impl Trainer {
     /// [`FolderLock`] on `out` until dropped: a second trainer on the same folder fails with
     /// [`npr_fs::FsError::FolderBusy`].
     pub fn new(
-        data: &TrainData,
+        data: &TransferSet,
         options: TrainOptions,
         out: &Path,
         fresh: bool,
         device: &Device,
     ) -> Result<Self> {
         options.check()?;
-        if data.train.is_empty() {
+        let train = data.train();
+        if train.is_empty() {
             return Err(PipelineError::InvalidArgument {
                 name: "training poses",
-                message: format!("{} has no poses", data.train.name()),
+                message: format!("{} has no poses", train.name()),
             });
         }
         let lock = FolderLock::acquire(out)?;
-        let mut template = data.train.template().clone();
-        template.set_name(data.train.name());
+        let mut template = train.template().clone();
+        template.set_name(train.name());
         // The length scales belong to the model and are measured on its source template, so a
         // resumed run (same template) measures the same ones.
         let options = TrainOptions {
             config: measured_config(options.config, &template)?,
             ..options
         };
-        let fingerprint = DataFingerprint::of(&data.train);
+        let fingerprint = DataFingerprint::of(train);
         let latest = if fresh {
             None
         } else {
@@ -183,18 +159,17 @@ impl Trainer {
         if let (Some(dir), Some(state)) = (&latest, &state) {
             adam.load(&dir.join("adam.safetensors"), state.step)?;
         }
-        let examples = data
-            .train
+        let examples = train
             .poses()
             .iter()
             .map(|pose| prepare_example(&model, pose, device))
             .collect::<Result<Vec<_>>>()?;
-        let eval = match &data.held_out {
-            Some(held_out) => Some(EvalSet::new(&model, held_out, &data.targets, None)?),
+        let eval = match data.held_out()? {
+            Some(held_out) => Some(EvalSet::new(&model, &held_out, None)?),
             None => None,
         };
-        let ood_eval = match &data.out_of_distribution {
-            Some(ood) => Some(EvalSet::new(&model, &ood.source, &ood.targets, None)?),
+        let ood_eval = match data.out_of_distribution() {
+            Some(ood) => Some(EvalSet::new(&model, ood, None)?),
             None => None,
         };
         let step = state.as_ref().map_or(0, |s| s.step);

@@ -1,0 +1,342 @@
+//! The evaluation protocols of docs/results.md on tiny torus sets: the body protocol through
+//! a benchmark folder (manifest and caches), the animal protocol on a pair with held-out and
+//! training poses. Each figure of the tables is checked against a computation of its own, and a
+//! second run reuses the trainings and the α fits with the same figures.
+
+use std::path::Path;
+
+use npr_data::anny::MacroParams;
+use npr_data::anny::benchmark::{BenchmarkConfig, BenchmarkManifest};
+use npr_data::{PoseSet, TransferSet};
+use npr_eval::{ErrorSummary, VertexErrors};
+use npr_geom::primitives::torus;
+use npr_geom::{DVec3, TriMesh};
+use npr_nets::NetsConfig;
+use npr_pipeline::protocol::{
+    AnimalPair, AnimalProtocol, BodyBenchmark, BodyProtocol, ProtocolEvent, RefineSettings,
+    Training, animal_protocol, animal_table, body_protocol,
+};
+use npr_pipeline::{PreparedMesh, Variant};
+
+/// Pose `k` of any torus: lifted and sheared by amounts that grow with `k`, so the same pose
+/// reads alike on every identity.
+fn posed(template: &TriMesh, k: usize) -> TriMesh {
+    let a = 0.08 * (k as f64 + 1.0);
+    let p = template
+        .positions()
+        .iter()
+        .map(|p| *p + DVec3::new(0.0, 0.3 * a * p.z, a * p.x * p.x))
+        .collect();
+    template.with_positions(format!("pose-{k}"), p).unwrap()
+}
+
+fn identity(name: &str, minor: f64, poses: std::ops::Range<usize>) -> PoseSet {
+    let template = torus(16, 8, 0.3, minor, 0.05, 1).unwrap();
+    let posed = poses.map(|k| posed(&template, k)).collect();
+    PoseSet::new(name, template, posed).unwrap()
+}
+
+/// Networks small enough for 128-vertex tori.
+fn training() -> Training {
+    let mut nets = NetsConfig::small_rest();
+    nets.extractor.keypoints = 16;
+    nets.extractor.mid_points = 64;
+    Training {
+        seed: 3,
+        nets: Some(nets),
+        ..Training::default()
+    }
+}
+
+/// A benchmark folder as `cargo xtask make-body-benchmark` lays it out: 4 training poses, 3
+/// test poses, two close identities and one wide one.
+fn write_benchmark(dir: &Path) {
+    let config = BenchmarkConfig {
+        train_poses: 4,
+        test_poses: 3,
+        close: 2,
+        wide: 1,
+        ood_poses: 0,
+        reduced: true,
+        ..BenchmarkConfig::default()
+    };
+    let manifest = BenchmarkManifest::new(&config, &[MacroParams::default(); 3], 128, 256);
+    identity("source", 0.1, 0..4)
+        .write_cache(dir.join(&manifest.train))
+        .unwrap();
+    identity("source", 0.1, 4..7)
+        .write_cache(dir.join(&manifest.test_source))
+        .unwrap();
+    for (i, (entry, minor)) in manifest
+        .test_identities
+        .iter()
+        .zip([0.11, 0.09, 0.15])
+        .enumerate()
+    {
+        identity(&format!("identity-{i}"), minor, 4..7)
+            .write_cache(dir.join(&entry.file))
+            .unwrap();
+    }
+    manifest.write(dir).unwrap();
+}
+
+/// The no-transfer floor computed here: each reference against the target at rest, both in
+/// the target's unit-cube frame.
+fn floor(target: &PoseSet, poses: usize) -> ErrorSummary {
+    let prepared = PreparedMesh::new(target.template()).unwrap();
+    let mut sum = ErrorSummary::default();
+    for pose in &target.poses()[..poses] {
+        let reference = prepared.prepare_pose(pose).unwrap();
+        sum.push(&VertexErrors::between(prepared.mesh(), &reference).unwrap());
+    }
+    sum
+}
+
+#[derive(Default)]
+struct Heard {
+    notes: Vec<String>,
+    trainings: Vec<(u64, u64)>,
+    steps: usize,
+    counts: Vec<u64>,
+}
+
+impl Heard {
+    fn hear(&mut self, event: ProtocolEvent<'_>) {
+        match event {
+            ProtocolEvent::Note(line) => self.notes.push(line.to_owned()),
+            ProtocolEvent::TrainingStarted { step, steps } => self.trainings.push((step, steps)),
+            ProtocolEvent::Training(npr_pipeline::TrainProgress::Step { .. }) => self.steps += 1,
+            ProtocolEvent::CountStarted { total } => self.counts.push(total),
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
+    let root = tempfile::tempdir().unwrap();
+    let bench_dir = root.path().join("bench");
+    std::fs::create_dir_all(&bench_dir).unwrap();
+    write_benchmark(&bench_dir);
+    let bench = BodyBenchmark::open(&bench_dir).unwrap();
+    assert_eq!(bench.spreads.len(), 3);
+    assert!(bench.spreads[1] < 0.1 && bench.spreads[2] > 0.1);
+    let protocol = BodyProtocol {
+        steps: 3,
+        test_poses: 2,
+        variants: Variant::ALL.to_vec(),
+        training: training(),
+        refine: Some(RefineSettings {
+            steps: 2,
+            lr: None,
+            weights: None,
+        }),
+        refine_identities: Some(vec![0, 2]),
+    };
+    let out = root.path().join("out");
+    let mut heard = Heard::default();
+    let report = body_protocol(&bench, &protocol, &out, |e| heard.hear(e)).unwrap();
+    // Two trainings from scratch, three steps each; two evaluations of 2 poses, two α fits.
+    assert_eq!(heard.trainings, [(0, 3), (0, 3)]);
+    assert_eq!(heard.steps, 6);
+    assert_eq!(heard.counts, [2, 2, 2, 2]);
+    assert!(heard.notes.iter().any(|n| n.starts_with("Jacobian + α")));
+
+    let r = &report.results;
+    assert_eq!(
+        (r.vertices, r.faces, r.steps, r.test_poses),
+        (128, 256, 3, 2)
+    );
+    assert_eq!(r.identities.len(), 3);
+    let targets = bench.set.eval().unwrap().targets();
+    for (i, row) in r.identities.iter().enumerate() {
+        assert_eq!(row.name, format!("identity-{i}"));
+        assert_eq!(row.spread, bench.spreads[i]);
+        let expected = floor(&targets[i], 2);
+        assert_eq!(row.no_transfer.count, 2);
+        assert!((row.no_transfer.pmd - expected.pmd).abs() < 1e-12 * expected.pmd.max(1e-30));
+        assert_eq!(row.refined.is_some(), i != 1, "identity {i}");
+        assert!(row.vertex.is_some());
+        // The poses move the tori: an untrained-for-long model does not sit exactly on the
+        // references, and neither does the target at rest.
+        assert!(row.jacobian.pmd > 0.0 && row.no_transfer.pmd > 0.0);
+    }
+    let refined = r.identities[0].refined.as_ref().unwrap();
+    assert!(refined.2.is_some(), "fitted here, with its time");
+
+    let table = r.table();
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with("| "))
+        .skip(2)
+        .collect();
+    assert_eq!(rows.len(), 5, "{table}");
+    assert!(rows[0].starts_with("| Jacobian (ours, small) | 2 close + 1 wide |"));
+    assert!(rows[1].starts_with("| vertex (Sec. 3.2, small) | 2 close + 1 wide |"));
+    assert!(rows[2].starts_with("| no transfer (target at rest) | 2 close + 1 wide |"));
+    assert!(rows[3].contains("| 1 close + 1 wide refined |"));
+    assert!(rows[4].starts_with("| Jacobian + α (Sec. 3.4) |"));
+    // The floor over all identities, as the table states it.
+    let mut all = ErrorSummary::default();
+    for t in targets {
+        all.merge(&floor(t, 2));
+    }
+    assert!(
+        rows[2].contains(&format!("| {:.4} |", all.pmd * 1e3)),
+        "{table}"
+    );
+    assert!(table.contains("3 identities (2 close, 1 wide) × 2 test poses each"));
+    assert!(table.contains("α: 2 steps of batch"));
+
+    // Rows: the refined close identity and the refined wide one; two poses of source,
+    // reference, Jacobian, Jacobian + α and vertex each.
+    let pictures = report.picture_rows().unwrap();
+    assert_eq!(pictures.len(), 2);
+    assert!(pictures.iter().all(|row| row.len() == 10));
+    assert_eq!(pictures[1][1].1, "identity-2 reference");
+
+    let json = serde_json::to_string(r).unwrap();
+    let back: npr_pipeline::protocol::BodyResults = serde_json::from_str(&json).unwrap();
+    assert_eq!(&back, r);
+
+    // Again, not fresh: the finished trainings and the α fits are reused, the figures equal.
+    let mut again = Heard::default();
+    let second = body_protocol(&bench, &protocol, &out, |e| again.hear(e)).unwrap();
+    assert_eq!(again.trainings, [(3, 3), (3, 3)]);
+    assert_eq!(again.steps, 0);
+    for (a, b) in r.identities.iter().zip(&second.results.identities) {
+        assert_eq!(a.jacobian, b.jacobian);
+        assert_eq!(a.vertex, b.vertex);
+        assert_eq!(a.no_transfer, b.no_transfer);
+        assert_eq!(
+            a.refined.as_ref().map(|(e, f, _)| (e, f)),
+            b.refined.as_ref().map(|(e, f, _)| (e, f))
+        );
+        if let Some((_, _, seconds)) = &b.refined {
+            assert_eq!(*seconds, None, "reused, not fitted again");
+        }
+    }
+    assert!(
+        second
+            .results
+            .table()
+            .contains("reused from an earlier run")
+    );
+}
+
+#[test]
+fn body_protocol_refuses_bad_choices_by_name() {
+    let set = TransferSet::new("tori", identity("source", 0.1, 0..2))
+        .with_eval(
+            npr_data::EvalPoses::new(
+                identity("source", 0.1, 2..4),
+                vec![identity("a", 0.12, 2..4)],
+            )
+            .unwrap(),
+        )
+        .unwrap();
+    let bench = BodyBenchmark {
+        label: "tori".into(),
+        set,
+        spreads: vec![0.05],
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let protocol = BodyProtocol {
+        refine_identities: Some(vec![1]),
+        ..BodyProtocol::default()
+    };
+    let err = body_protocol(&bench, &protocol, dir.path(), |_| {}).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("1: the benchmark has 1 identities"),
+        "{err}"
+    );
+    let bad = BodyBenchmark {
+        spreads: vec![],
+        ..bench
+    };
+    let err = body_protocol(&bad, &BodyProtocol::default(), dir.path(), |_| {}).unwrap_err();
+    assert!(
+        err.to_string().contains("0 spreads for 1 test identities"),
+        "{err}"
+    );
+}
+
+#[test]
+fn animal_protocol_splits_held_out_and_training_poses() {
+    let source = identity("cat", 0.1, 0..6);
+    let target = identity("lion", 0.14, 0..6);
+    let extra = vec![posed(source.template(), 9)];
+    let pair = AnimalPair::split(
+        "cat-lion",
+        source,
+        target.clone(),
+        extra,
+        |i| i % 2 == 0,
+        true,
+    )
+    .unwrap();
+    assert_eq!(
+        pair.set.train().len(),
+        4,
+        "three seen poses and the extra one"
+    );
+    let protocol = AnimalProtocol {
+        steps: 3,
+        training: training(),
+        refine: Some(RefineSettings {
+            steps: 2,
+            lr: None,
+            weights: None,
+        }),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut heard = Heard::default();
+    let report = animal_protocol(&pair, &protocol, dir.path(), |e| heard.hear(e)).unwrap();
+    assert_eq!(heard.trainings, [(0, 3)]);
+    assert_eq!(heard.counts, [2], "one α fit of 2 steps");
+
+    // Held out: poses 1, 3, 5; seen: 0, 2, 4; the floors computed here.
+    let prepared = PreparedMesh::new(target.template()).unwrap();
+    let mut floors = [ErrorSummary::default(), ErrorSummary::default()];
+    for (i, pose) in target.poses().iter().enumerate() {
+        let reference = prepared.prepare_pose(pose).unwrap();
+        floors[i % 2].push(&VertexErrors::between(prepared.mesh(), &reference).unwrap());
+    }
+    let o = &report.outcome;
+    assert_eq!((o.seen[0].count, o.held_out[0].count), (3, 3));
+    assert!((o.seen[1].pmd - floors[0].pmd).abs() <= 1e-12 * floors[0].pmd);
+    assert!((o.held_out[1].pmd - floors[1].pmd).abs() <= 1e-12 * floors[1].pmd);
+    assert_eq!(o.flips[0].meshes + o.flips[1].meshes, 6);
+    assert!(report.refined.is_some());
+
+    let table = animal_table(std::slice::from_ref(&report));
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with("| cat-lion"))
+        .collect();
+    assert_eq!(rows.len(), 4, "{table}");
+    assert!(rows[0].starts_with("| cat-lion | 3 held-out | "));
+    assert!(rows[1].starts_with("| cat-lion | 3 training | "));
+    assert!(rows[2].starts_with("| cat-lion + α | 3 held-out | "));
+    assert!(
+        rows[0].contains(&format!("| {:.4} |", floors[1].pmd * 1e3)),
+        "{table}"
+    );
+    assert!(table.contains("cat-lion: α 2 steps of batch"), "{table}");
+
+    let pictures = report.picture_rows();
+    assert_eq!(pictures.len(), 3);
+    assert_eq!(pictures[0][0].1, "source 1");
+    assert!(pictures.iter().all(|row| row.len() == 4));
+    // The animation: the target at rest, back in its own frame, and one frame per pose.
+    let (base, frames) = report.frames().unwrap();
+    assert_eq!(frames.len(), 6);
+    let worst = base
+        .positions()
+        .iter()
+        .zip(target.template().positions())
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "{worst}");
+}
