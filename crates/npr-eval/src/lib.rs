@@ -14,6 +14,8 @@
 //!   primary count) and faces whose normal points against the template's after the best global
 //!   rigid alignment — with [`FlipSummary`] to aggregate them.
 //!
+//! - [`set_scores`] ([`SetScores`]: COV, MMD, 1-NNA) of generated meshes against references,
+//!   PMD as the distance, and [`edge_distortion`] of meshes against their template.
 //! - [`fid`] and [`kid`]: the Fréchet and kernel inception distances between two sets of image
 //!   features ([`Features`], e.g. Inception pool3 vectors of renders), for targets without
 //!   pose-wise ground truth.
@@ -44,6 +46,7 @@ mod fid;
 mod flips;
 mod kid;
 mod pmd;
+mod set_scores;
 mod summary;
 
 pub use error::{EvalError, Result};
@@ -52,4 +55,5 @@ pub use fid::{FeatureStats, fid, frechet_distance};
 pub use flips::{FlipCounter, FlipCounts, FlipReport, flipped_faces};
 pub use kid::{Kid, KidOptions, kid};
 pub use pmd::{VertexErrors, bbox_centred, pmd};
+pub use set_scores::{SetScores, edge_distortion, set_scores};
 pub use summary::{ErrorSummary, FlipSummary};

@@ -1,6 +1,6 @@
 //! The evaluation protocols of docs/results.md on tiny torus sets: the body protocol through
 //! a benchmark folder (manifest and caches), the animal protocol on a pair with held-out and
-//! training poses. Each figure of the tables is checked against a computation of its own, and a
+//! training poses, the generation protocol with a tiny diffusion model. Each figure of the tables is checked against a computation of its own, and a
 //! second run reuses the trainings and the α fits with the same figures.
 
 use std::path::Path;
@@ -13,10 +13,10 @@ use npr_geom::primitives::torus;
 use npr_geom::{DVec3, TriMesh};
 use npr_nets::NetsConfig;
 use npr_pipeline::protocol::{
-    AnimalPair, AnimalProtocol, BodyBenchmark, BodyProtocol, ProtocolEvent, RefineSettings,
-    Training, animal_protocol, animal_table, body_protocol,
+    AnimalPair, AnimalProtocol, BodyBenchmark, BodyProtocol, GenerationProtocol, ProtocolEvent,
+    RefineSettings, Training, animal_protocol, animal_table, body_protocol, generation_protocol,
 };
-use npr_pipeline::{PreparedMesh, Variant};
+use npr_pipeline::{PoseModel, PreparedMesh, Resume, Variant, measured_config};
 
 /// Pose `k` of any torus: lifted and sheared by amounts that grow with `k`, so the same pose
 /// reads alike on every identity.
@@ -339,4 +339,114 @@ fn animal_protocol_splits_held_out_and_training_poses() {
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f64::max);
     assert!(worst < 1e-9, "{worst}");
+}
+
+#[test]
+fn generation_protocol_scores_generated_poses_against_held_out_ones() {
+    use candle_core::Device;
+    use npr_diffusion::{DenoiserConfig, DiffusionConfig, SampleOptions, Sampler};
+    use npr_nets::PoseNets;
+
+    let source = identity("source", 0.1, 0..5);
+    let set = TransferSet::new("tori", source.clone())
+        .with_eval(
+            npr_data::EvalPoses::new(
+                identity("source", 0.1, 5..8),
+                vec![identity("target", 0.14, 5..8)],
+            )
+            .unwrap(),
+        )
+        .unwrap();
+    let nets = training().options(Variant::Jacobian, 1).config;
+    let nets = measured_config(nets, source.template()).unwrap();
+    let model = PoseModel::new(
+        PoseNets::new(nets, 3, &Device::Cpu).unwrap(),
+        source.template(),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let denoiser = DenoiserConfig {
+        width: 16,
+        depth: 1,
+        heads: 2,
+        mlp_hidden: 16,
+        time_features: 8,
+    };
+    let options = npr_diffusion::TrainOptions {
+        config: DiffusionConfig {
+            keypoint_denoiser: denoiser,
+            feature_denoiser: denoiser,
+            ..DiffusionConfig::small()
+        },
+        steps: 3,
+        batch: 2,
+        ..npr_diffusion::TrainOptions::small()
+    };
+    model
+        .train_diffusion(
+            dir.path(),
+            source.poses(),
+            options,
+            Resume::DIFFUSION,
+            |_| {},
+        )
+        .unwrap();
+    let diffusion = model.load_diffusion(dir.path(), &Device::Cpu).unwrap();
+    let protocol = GenerationProtocol {
+        count: 4,
+        sample: SampleOptions {
+            sampler: Sampler::Ddim { steps: 4 },
+            seed: 5,
+            ..SampleOptions::default()
+        },
+    };
+    let report = generation_protocol(&model, dir.path(), &diffusion, &set, &protocol).unwrap();
+    assert_eq!(
+        (report.count, report.references, report.training_poses),
+        (4, 3, 5)
+    );
+    let rows: Vec<(&str, &str)> = report
+        .rows
+        .iter()
+        .map(|r| (r.target.as_str(), r.poses.as_str()))
+        .collect();
+    let src = model.source().name();
+    assert_eq!(
+        rows,
+        [
+            (src, "generated"),
+            (src, "Gaussian floor"),
+            (src, "training poses (ceiling)"),
+            (src, "held-out references"),
+            ("target", "generated"),
+            ("target", "Gaussian floor"),
+            ("target", "held-out references"),
+        ]
+    );
+    for r in &report.rows {
+        let s = r.scores;
+        assert!((0.0..=1.0).contains(&s.coverage) && (0.0..=1.0).contains(&s.nna));
+        if r.poses == "held-out references" {
+            // The references against themselves: all covered, matched at 0, copies.
+            assert_eq!((s.coverage, s.mmd, s.nna), (1.0, 0.0, 0.0));
+            assert!(r.edge_distortion > 0.0, "posed, so edges change");
+        } else {
+            assert!(s.mmd > 0.0);
+        }
+    }
+    // The training latents' leave-one-out distance is to another pose, never 0.
+    let m = report.memorization;
+    assert!(m.training > 0.0 && m.training.is_finite() && m.generated.is_finite());
+    assert_eq!(report.picture.len(), 2);
+    assert!(report.picture.iter().all(|row| row.len() == 4));
+    let table = report.table();
+    assert!(table.starts_with("memorization: "));
+    assert!(
+        table.contains("| target | held-out references | 100.0 | 0.000 | 0.0 |"),
+        "{table}"
+    );
+    // The same seed, the same figures (the training latents now come from the cache).
+    let again = generation_protocol(&model, dir.path(), &diffusion, &set, &protocol).unwrap();
+    assert_eq!(again.rows, report.rows);
+    assert_eq!(again.memorization, report.memorization);
 }

@@ -2,7 +2,8 @@
 //! [`body_protocol`] (both variants trained on one body identity, transferred to the
 //! benchmark's test identities, next to the no-transfer floor) and [`animal_protocol`]
 //! (one Sumner & Popović pair: held-out and training poses against the deformation-transfer
-//! references). Each trains (or reuses finished trainings in its output folder), fits α when
+//! references) and [`generation_protocol`] (poses sampled from a model's diffusion model, scored
+//! with COV, MMD and 1-NNA against held-out poses). Each trains (or reuses finished trainings in its output folder), fits α when
 //! asked, and returns a typed report that renders its markdown table and its picture rows.
 //!
 //! The protocols print nothing: they tell a [`ProtocolEvent`] callback what they do, and the
@@ -10,6 +11,7 @@
 
 mod animals;
 mod body;
+mod generation;
 mod refine;
 
 use npr_geom::TriMesh;
@@ -21,6 +23,9 @@ pub use animals::{
 pub use body::{
     BodyBenchmark, BodyProtocol, BodyReport, BodyResults, IdentityRow, WATCHED_POSES,
     WATCHED_TARGETS, body_protocol,
+};
+pub use generation::{
+    GenerationProtocol, GenerationReport, GenerationRow, Memorization, generation_protocol,
 };
 pub use refine::{RefineSettings, fit_or_reuse};
 
