@@ -36,6 +36,13 @@ pub enum PipelineError {
     /// Two meshes could not be compared.
     #[error(transparent)]
     Eval(#[from] npr_eval::EvalError),
+    /// A render failed (the image protocol).
+    #[error(transparent)]
+    Render(#[from] npr_render::RenderError),
+    /// An image network failed (the image protocol's classifier and features); boxed, as the
+    /// vision errors are large.
+    #[error(transparent)]
+    Vision(Box<npr_vision::VisionError>),
     /// A tensor operation failed.
     #[error("tensor operation failed: {0}")]
     Candle(#[from] candle_core::Error),
@@ -116,5 +123,11 @@ impl PipelineError {
     pub fn json(path: impl Into<PathBuf>) -> impl FnOnce(serde_json::Error) -> Self {
         let path = path.into();
         move |source| Self::Json { path, source }
+    }
+}
+
+impl From<npr_vision::VisionError> for PipelineError {
+    fn from(e: npr_vision::VisionError) -> Self {
+        Self::Vision(Box::new(e))
     }
 }

@@ -1,6 +1,7 @@
 //! The evaluation protocols of docs/results.md on tiny torus sets: the body protocol through
 //! a benchmark folder (manifest and caches), the animal protocol on a pair with held-out and
-//! training poses, the generation protocol with a tiny diffusion model. Each figure of the tables is checked against a computation of its own, and a
+//! training poses, the generation protocol with a tiny diffusion model, the image protocol with
+//! small renders, a small classifier and quadrant colours as image features. Each figure of the tables is checked against a computation of its own, and a
 //! second run reuses the trainings and the α fits with the same figures.
 
 use std::path::Path;
@@ -449,4 +450,158 @@ fn generation_protocol_scores_generated_poses_against_held_out_ones() {
     let again = generation_protocol(&model, dir.path(), &diffusion, &set, &protocol).unwrap();
     assert_eq!(again.rows, report.rows);
     assert_eq!(again.memorization, report.memorization);
+}
+
+/// Image features for the image protocol's test: the mean colour of each quadrant (12 values),
+/// so FID and KID see where the silhouette is without an Inception network.
+struct QuadrantColours;
+
+impl npr_pipeline::protocol::ImageFeatures for QuadrantColours {
+    fn features(
+        &self,
+        name: &str,
+        images: &[npr_render::Image],
+    ) -> npr_pipeline::Result<npr_eval::Features> {
+        let rows: Vec<Vec<f32>> = images.iter().map(quadrant_colours).collect();
+        Ok(npr_eval::Features::from_rows(name, &rows)?)
+    }
+}
+
+fn quadrant_colours(image: &npr_render::Image) -> Vec<f32> {
+    let (w, h) = (image.width(), image.height());
+    let mut sums = vec![0.0f32; 12];
+    for y in 0..h {
+        for x in 0..w {
+            let q = 2 * (2 * y / h) + 2 * x / w;
+            let p = image.pixel(x, y);
+            for c in 0..3 {
+                sums[3 * q + c] += f32::from(p[c]) / 255.0;
+            }
+        }
+    }
+    let per = (w * h / 4) as f32;
+    sums.iter().map(|s| s / per).collect()
+}
+
+#[test]
+fn image_protocol_scores_renders_of_transfers_between_identities() {
+    use npr_data::animals::AnimalIdentity;
+    use npr_eval::{FeatureStats, KidOptions, frechet_distance};
+    use npr_pipeline::protocol::{ImageFeatures, ImageProtocol, image_protocol};
+    use npr_render::{EvalProtocol, Orientation};
+
+    // "horse" → "elephant" has pose-wise references (the same poses), "wolf" does not.
+    let identities: Vec<AnimalIdentity> = [("horse", 0.1), ("elephant", 0.14), ("wolf", 0.07)]
+        .into_iter()
+        .map(|(name, minor)| AnimalIdentity {
+            poses: identity(name, minor, 0..8),
+            source: "tori".into(),
+        })
+        .collect();
+    let render = EvalProtocol {
+        size: 32,
+        supersample: 1,
+        ..EvalProtocol::v1()
+    };
+    let protocol = ImageProtocol {
+        render: render.clone(),
+        sources: vec!["horse".into()],
+        steps: 2,
+        training: training(),
+        poses_per_source: 2,
+        classifier: npr_vision::classifier::TrainOptions {
+            epochs: 1,
+            batch_size: 16,
+            ..npr_vision::classifier::TrainOptions::default()
+        },
+        classifier_width: 4,
+        kid: KidOptions {
+            subsets: 5,
+            subset_size: 8,
+            seed: 1,
+        },
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut heard = Heard::default();
+    let report = image_protocol(&identities, &QuadrantColours, &protocol, dir.path(), |e| {
+        heard.hear(e)
+    })
+    .unwrap();
+    let views = render.views.len();
+    assert_eq!(report.bounds.len(), 3);
+    assert!(
+        report
+            .bounds
+            .iter()
+            .all(|b| b.variations == 8 && b.split_fid >= 0.0)
+    );
+    let cells: Vec<(&str, &str)> = report
+        .cells
+        .iter()
+        .map(|c| (c.method.as_str(), c.target.as_str()))
+        .collect();
+    assert_eq!(
+        cells,
+        [
+            ("no transfer", "elephant"),
+            ("no transfer", "wolf"),
+            ("vertex", "elephant"),
+            ("vertex", "wolf"),
+            ("jacobian", "elephant"),
+            ("jacobian", "wolf"),
+        ]
+    );
+    for c in &report.cells {
+        assert_eq!(c.images, 2 * views, "{} {}", c.method, c.target);
+        assert!((0.0..=1.0).contains(&c.accuracy));
+        let pose_wise = c.target == "elephant" && c.method != "no transfer";
+        assert_eq!(c.pmd.map(|p| p.count), pose_wise.then_some(2));
+    }
+    // The no-transfer FID onto the elephant, computed here: its template's renders, once per
+    // transferred pose, against the renders of all its variations.
+    let elephant = &identities[1].poses;
+    let frame = render
+        .frame(elephant.template(), Orientation::Y_UP)
+        .unwrap();
+    let template = render.render(elephant.template(), &frame).unwrap();
+    let mut truth = Vec::new();
+    for pose in elephant.poses() {
+        truth.extend(render.render(pose, &frame).unwrap());
+    }
+    let twice: Vec<_> = template.iter().chain(&template).cloned().collect();
+    let expected = frechet_distance(
+        &FeatureStats::of(&QuadrantColours.features("t", &twice).unwrap()).unwrap(),
+        &FeatureStats::of(&QuadrantColours.features("gt", &truth).unwrap()).unwrap(),
+    )
+    .unwrap();
+    assert!((report.cells[0].fid - expected).abs() <= 1e-9 * expected.max(1.0));
+    assert_eq!(report.transfer_sheets.len(), 2);
+    assert_eq!(report.transfer_sheets[1].0, "horse-jacobian");
+
+    let table = report.table(&protocol);
+    assert!(table.contains("| no transfer | 2 | "), "{table}");
+    assert!(
+        table.contains("| horse → elephant | jacobian | 8 | "),
+        "{table}"
+    );
+    // Again: the classifier and the pose models are reused, the cells equal.
+    let mut again = Heard::default();
+    let second = image_protocol(&identities, &QuadrantColours, &protocol, dir.path(), |e| {
+        again.hear(e)
+    })
+    .unwrap();
+    assert!(
+        again
+            .notes
+            .iter()
+            .any(|n| n.starts_with("classifier: reusing"))
+    );
+    assert_eq!(again.steps, 0);
+    assert_eq!(second.cells, report.cells);
+    assert!(
+        heard
+            .notes
+            .iter()
+            .any(|n| n.starts_with("classifier epoch 0"))
+    );
 }

@@ -3,7 +3,9 @@
 //! benchmark's test identities, next to the no-transfer floor) and [`animal_protocol`]
 //! (one Sumner & Popović pair: held-out and training poses against the deformation-transfer
 //! references) and [`generation_protocol`] (poses sampled from a model's diffusion model, scored
-//! with COV, MMD and 1-NNA against held-out poses). Each trains (or reuses finished trainings in its output folder), fits α when
+//! with COV, MMD and 1-NNA against held-out poses) and [`image_protocol`] (FID, KID and the
+//! identity classifier's accuracy on renders of transfers between animal identities). Each
+//! trains (or reuses finished trainings in its output folder), fits α when
 //! asked, and returns a typed report that renders its markdown table and its picture rows.
 //!
 //! The protocols print nothing: they tell a [`ProtocolEvent`] callback what they do, and the
@@ -12,6 +14,7 @@
 mod animals;
 mod body;
 mod generation;
+mod images;
 mod refine;
 
 use npr_geom::TriMesh;
@@ -26,6 +29,10 @@ pub use body::{
 };
 pub use generation::{
     GenerationProtocol, GenerationReport, GenerationRow, Memorization, generation_protocol,
+};
+pub use images::{
+    Cell, IdentityBounds, ImageFeatures, ImageProtocol, ImageReport, Timings, held_out,
+    image_protocol, pose_wise, spaced,
 };
 pub use refine::{RefineSettings, fit_or_reuse};
 
