@@ -12,9 +12,10 @@
 //!   which a killed run resumes with exactly the result of an uninterrupted one.
 //! - [`EvalSet`]: PMD of reconstructions and transfers against references, next to the
 //!   no-transfer floor.
-//! - [`protocol`]: the evaluation protocols behind docs/results.md ([`protocol::body_protocol`],
-//!   [`protocol::animal_protocol`]) on a [`TransferSet`](npr_data::TransferSet), each returning a
-//!   typed report with its markdown table and picture rows.
+//! - [`protocol`]: the evaluation protocols behind docs/results.md ([`protocol::body_protocol`]
+//!   and [`protocol::animal_protocol`] on a [`TransferSet`](npr_data::TransferSet),
+//!   [`protocol::generation_protocol`], [`protocol::image_protocol`]), each returning a typed
+//!   report with its markdown table and picture rows.
 //! - Refinement (npr-refine, Sec. 3.4): [`PoseModel::fit_refinement`] fits α for one target and
 //!   stores it in the model folder under [`REFINED_DIR`]`/<target>/`;
 //!   [`PoseModel::load_refinement`] and [`PoseModel::transfer_refined`] use it, refusing an α
