@@ -1,7 +1,8 @@
 """Peers of the npr-geom benchmarks, measured on the same meshes, and the comparison table.
 
 Reads the tori written by `cargo xtask export-bench-meshes` (target/bench-data/), times
-fpsample (bucket FPS, "QuickFPS", and plain FPS), scipy's cKDTree and libigl's grad/cotmatrix on
+fpsample (bucket FPS, "QuickFPS", and plain FPS), scipy's cKDTree, libigl's
+point_mesh_squared_distance and libigl's grad/cotmatrix on
 them, reads npr-geom's criterion estimates from target/criterion/, and prints a markdown table
 with the ratio peer / npr (above 1: npr is faster). Run through scripts/bench/geom.sh.
 """
@@ -55,7 +56,9 @@ def main():
     import igl
     from scipy.spatial import cKDTree
 
-    meshes = {stem: read_obj(DATA / f"{stem}.obj") for stem in ["torus_4096v", "torus_10kf", "torus_100kf"]}
+    meshes = {
+        stem: read_obj(DATA / f"{stem}.obj") for stem in ["torus_1200v", "torus_4096v", "torus_10kf", "torus_100kf"]
+    }
     v4k, _ = meshes["torus_4096v"]
     v50k, _ = meshes["torus_100kf"]
     rows = []
@@ -78,6 +81,20 @@ def main():
 
     knn = best_of(lambda: cKDTree(v50k).query(v50k, k=16, workers=-1), 5)
     row("kNN 16 of 50k in 50k (build + query)", "knn", "build_and_query_16_of_50k_in_50k", "scipy cKDTree (workers=-1)", knn)
+
+    v100k, f100k = meshes["torus_100kf"]
+    queries, _ = meshes["torus_1200v"]
+    closest = best_of(lambda: igl.point_mesh_squared_distance(queries, v100k, f100k), 5)
+    row(
+        "closest points of 1200 on 100k faces (build + query)",
+        "closest_points",
+        "build_50k_and_query_1200",
+        "libigl point_mesh_squared_distance",
+        closest,
+    )
+    # Same answer: the squared distances agree.
+    sq, _, _ = igl.point_mesh_squared_distance(queries, v100k, f100k)
+    print(f"# closest points: libigl mean distance {np.sqrt(sq).mean():.6e}", file=sys.stderr)
 
     for stem, label in [("torus_10kf", "10kf"), ("torus_100kf", "100kf")]:
         v, f = meshes[stem]

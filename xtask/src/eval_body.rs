@@ -25,7 +25,8 @@ pub struct EvalBodyArgs {
     /// Training steps of each variant (small configuration, batch 1).
     #[arg(long, default_value_t = 1500)]
     steps: u64,
-    /// Test poses evaluated per identity (the first N of the 300; 0: all).
+    /// Test poses evaluated per identity (the first N of the 300; 0: all), and as many training
+    /// poses (the paper's protocol rows, when the benchmark has the identities in them).
     #[arg(long, default_value_t = 30)]
     test_poses: usize,
     /// Identities (indices into the benchmark's 40) that get an α fitted and a refined row,
@@ -90,7 +91,12 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| root.join("target/eval-body"));
     let t = Instant::now();
-    let bench = BodyBenchmark::open(&dir)?;
+    let seen = if args.test_poses == 0 {
+        usize::MAX
+    } else {
+        args.test_poses
+    };
+    let bench = BodyBenchmark::open(&dir, seen)?;
     let eval = bench
         .set
         .eval()

@@ -85,7 +85,8 @@ enum Task {
 }
 
 /// (file stem, major, minor) of the benchmark tori; must match `mesh()` in the npr-geom bench.
-const BENCH_TORI: [(&str, usize, usize); 3] = [
+const BENCH_TORI: [(&str, usize, usize); 4] = [
+    ("torus_1200v", 40, 30),
     ("torus_4096v", 64, 64),
     ("torus_10kf", 100, 50),
     ("torus_100kf", 250, 200),

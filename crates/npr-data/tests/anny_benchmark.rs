@@ -38,7 +38,7 @@ fn reduced_topology_aligns_with_the_body() {
         .iter()
         .map(|p| TOPOLOGY_SCALE * DVec3::new(p.x, -p.z, p.y))
         .collect();
-    let off = mean_distance(m.body(), &rotated).unwrap();
+    let off = mean_distance(m.body(), &rotated);
     eprintln!("with R_x(90°) on the topology only: mean distance {off:.3}");
     assert!(off > 100.0 * a.mean);
 }
@@ -62,7 +62,7 @@ fn reduced_weights_and_identities_follow_the_body() {
         .with_positions("shaped", all[..BODY_VERTICES].to_vec())
         .unwrap();
     let reduced = r.map_positions(full.positions()).unwrap();
-    let d = mean_distance(&full, &reduced).unwrap();
+    let d = mean_distance(&full, &reduced);
     assert!(d < 1e-9, "{d}");
     // Posed: the reduced pose stays close to the full-resolution pose surface.
     let poses = &PoseSampler::main(m.rig(), 5).unwrap().take(2);
@@ -71,7 +71,7 @@ fn reduced_weights_and_identities_follow_the_body() {
         .posed_set(m, "r", &p, poses)
         .unwrap();
     for (a, b) in f.poses().iter().zip(red.poses()) {
-        let d = mean_distance(a, b.positions()).unwrap();
+        let d = mean_distance(a, b.positions());
         eprintln!("reduced pose vs full pose surface: mean distance {d:.4} dm");
         assert!(d < 0.02, "{d}");
     }
@@ -91,8 +91,9 @@ fn small_benchmark_is_seeded_and_complete() {
     };
     let dir = tempfile::tempdir().unwrap();
     let report = make_benchmark(m, &config, dir.path()).unwrap();
-    // train, test-source, ood-source, test-00, ood-00, test-01, ood-01, benchmark.json
-    assert_eq!((report.vertices, report.files.len()), (1229, 8));
+    // train, test-source, ood-source, test-00, ood-00, test-01, ood-01, train-00, train-01,
+    // benchmark.json
+    assert_eq!((report.vertices, report.files.len()), (1229, 10));
     let train = PoseSet::read_cache(file_path(dir.path(), "train")).unwrap();
     let source = PoseSet::read_cache(file_path(dir.path(), "test-source")).unwrap();
     let t0 = PoseSet::read_cache(file_path(dir.path(), "test-00")).unwrap();
@@ -112,6 +113,11 @@ fn small_benchmark_is_seeded_and_complete() {
     assert_eq!(ood.template().positions(), source.template().positions());
     assert_eq!(o1.template().positions(), t1.template().positions());
     assert_ne!(ood.poses()[0].positions(), source.poses()[0].positions());
+    // The paper's protocol: the identities in the source's training poses.
+    let s1 = PoseSet::read_cache(file_path(dir.path(), "train-01")).unwrap();
+    assert_eq!(s1.len(), 3);
+    assert_eq!(s1.template().positions(), t1.template().positions());
+    assert_ne!(s1.poses()[0].positions(), t1.poses()[0].positions());
     // Regenerating gives the same bytes.
     let again = tempfile::tempdir().unwrap();
     make_benchmark(m, &config, again.path()).unwrap();
@@ -123,6 +129,8 @@ fn small_benchmark_is_seeded_and_complete() {
         "ood-source",
         "ood-00",
         "ood-01",
+        "train-00",
+        "train-01",
     ] {
         let a = std::fs::read(file_path(dir.path(), f)).unwrap();
         let b = std::fs::read(file_path(again.path(), f)).unwrap();
@@ -141,7 +149,7 @@ fn small_benchmark_is_seeded_and_complete() {
             manifest
                 .test_identities
                 .iter()
-                .flat_map(|t| [&t.file, &t.ood_file]),
+                .flat_map(|t| [&t.file, &t.ood_file, &t.train_file]),
         );
     for name in names {
         let set = npr_data::PoseSet::read_cache(dir.path().join(name)).unwrap();
@@ -153,6 +161,15 @@ fn small_benchmark_is_seeded_and_complete() {
     }
     // What the evaluation reads is what the generator wrote.
     assert_eq!(BenchmarkManifest::read(again.path()).unwrap(), manifest);
+    // As one transfer set: the test poses held out, the first training poses seen.
+    let set = manifest.transfer_set(dir.path(), 2, true).unwrap();
+    assert_eq!(set.held_out_marks(), [true, true, false, false]);
+    let seen = set.seen().unwrap().unwrap();
+    assert_eq!(
+        seen.targets()[1].poses()[1].positions(),
+        s1.poses()[1].positions()
+    );
+    assert_eq!(set.out_of_distribution().unwrap().targets().len(), 2);
     let missing = BenchmarkManifest::read(&dir.path().join("nowhere"))
         .unwrap_err()
         .to_string();

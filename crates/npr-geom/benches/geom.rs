@@ -1,4 +1,5 @@
-//! Hot paths of npr-geom: farthest point sampling, kNN, operator assembly and face Jacobians
+//! Hot paths of npr-geom: farthest point sampling, kNN, closest points on a mesh, operator
+//! assembly and face Jacobians
 //! (the morph-target glTF export is npr-io's bench).
 //!
 //! The inputs are generated tori (see `npr_geom::primitives::torus`), identical to the OBJ files
@@ -10,7 +11,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use npr_geom::ops::{FaceGradients, FaceJacobians, GradLayout, cotmatrix};
 use npr_geom::primitives::torus;
-use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
+use npr_geom::sampling::{ClosestPointIndex, KnnIndex, farthest_point_sampling};
 
 /// A benchmark torus with `major · minor` vertices and twice as many faces; the parameters must
 /// match `BENCH_TORI` in xtask, which writes the same meshes for the peer script.
@@ -45,6 +46,19 @@ fn knn(c: &mut Criterion) {
     g.finish();
 }
 
+/// The body retopology's query: every vertex of a coarse mesh near a fine one (here a coarser
+/// torus of the same shape, whose vertices lie off the fine surface), after building the BVH.
+fn closest_points(c: &mut Criterion) {
+    let fine = mesh(250, 200);
+    let coarse = mesh(40, 30);
+    let mut g = c.benchmark_group("closest_points");
+    g.sample_size(20);
+    g.bench_function("build_50k_and_query_1200", |b| {
+        b.iter(|| ClosestPointIndex::new(black_box(&fine)).closest_all(coarse.positions()))
+    });
+    g.finish();
+}
+
 fn assembly(c: &mut Criterion) {
     let mut g = c.benchmark_group("assembly");
     g.sample_size(20);
@@ -68,5 +82,5 @@ fn assembly(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fps, knn, assembly);
+criterion_group!(benches, fps, knn, closest_points, assembly);
 criterion_main!(benches);

@@ -2,7 +2,9 @@
 
 use npr_geom::ops::{FaceGradients, GradLayout, cotmatrix, face_normals};
 use npr_geom::primitives::torus;
-use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
+use npr_geom::sampling::{
+    ClosestPointIndex, KnnIndex, closest_on_triangle, farthest_point_sampling,
+};
 use npr_geom::{CleanOptions, DVec3, TriMesh, clean};
 use proptest::prelude::*;
 
@@ -51,6 +53,32 @@ fn matvec(m: &sprs::CsMat<f64>, x: &[f64]) -> Vec<f64> {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// The BVH's closest point is the closest of all faces (the same face at ties: the
+    /// lowest-numbered), and lies on that face.
+    #[test]
+    fn closest_point_is_the_nearest_of_all_faces(
+        mesh in surface(),
+        queries in prop::collection::vec(point(), 1..16),
+    ) {
+        let index = ClosestPointIndex::new(&mesh);
+        for (q, got) in queries.iter().zip(index.closest_all(&queries)) {
+            let mut best = (f64::INFINITY, 0usize);
+            for f in 0..mesh.face_count() {
+                let t = mesh.triangle(f);
+                let b = closest_on_triangle(*q, t[0], t[1], t[2]);
+                let d = q.distance_squared(b[0] * t[0] + b[1] * t[1] + b[2] * t[2]);
+                if d < best.0 {
+                    best = (d, f);
+                }
+            }
+            prop_assert_eq!(got.face as usize, best.1);
+            prop_assert_eq!(got.distance, best.0.sqrt());
+            let b = got.barycentric;
+            prop_assert!(b.iter().all(|&x| (0.0..=1.0).contains(&x)));
+            prop_assert!((b.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+    }
 
     #[test]
     fn laplacian_is_symmetric_with_zero_row_sums_and_negative_semidefinite(

@@ -50,7 +50,7 @@ fn training() -> Training {
 }
 
 /// A benchmark folder as `cargo xtask make-body-benchmark` lays it out: 4 training poses, 3
-/// test poses, two close identities and one wide one.
+/// test poses, two close identities and one wide one, each also in the training poses.
 fn write_benchmark(dir: &Path) {
     let config = BenchmarkConfig {
         train_poses: 4,
@@ -76,6 +76,9 @@ fn write_benchmark(dir: &Path) {
     {
         identity(&format!("identity-{i}"), minor, 4..7)
             .write_cache(dir.join(&entry.file))
+            .unwrap();
+        identity(&format!("identity-{i}"), minor, 0..4)
+            .write_cache(dir.join(&entry.train_file))
             .unwrap();
     }
     manifest.write(dir).unwrap();
@@ -119,7 +122,8 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
     let bench_dir = root.path().join("bench");
     std::fs::create_dir_all(&bench_dir).unwrap();
     write_benchmark(&bench_dir);
-    let bench = BodyBenchmark::open(&bench_dir).unwrap();
+    let bench = BodyBenchmark::open(&bench_dir, 2).unwrap();
+    assert_eq!(bench.set.held_out_marks(), [true, true, true, false, false]);
     assert_eq!(bench.spreads.len(), 3);
     assert!(bench.spreads[1] < 0.1 && bench.spreads[2] > 0.1);
     let protocol = BodyProtocol {
@@ -148,8 +152,10 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
         (r.vertices, r.faces, r.steps, r.test_poses),
         (128, 256, 3, 2)
     );
-    assert_eq!(r.identities.len(), 3);
-    let targets = bench.set.eval().unwrap().targets();
+    assert_eq!((r.identities.len(), r.seen_poses), (3, 2));
+    let held = bench.set.held_out().unwrap().unwrap();
+    let targets = held.targets();
+    let seen = bench.set.seen().unwrap().unwrap();
     for (i, row) in r.identities.iter().enumerate() {
         assert_eq!(row.name, format!("identity-{i}"));
         assert_eq!(row.spread, bench.spreads[i]);
@@ -158,6 +164,12 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
         assert!((row.no_transfer.pmd - expected.pmd).abs() < 1e-12 * expected.pmd.max(1e-30));
         assert_eq!(row.refined.is_some(), i != 1, "identity {i}");
         assert!(row.vertex.is_some());
+        // The paper's protocol: the first two training poses on the identity.
+        let seen_floor = floor(&seen.targets()[i], 2);
+        let got = row.seen_no_transfer.unwrap();
+        assert!((got.pmd - seen_floor.pmd).abs() < 1e-12 * seen_floor.pmd);
+        assert_eq!(row.seen_jacobian.as_ref().unwrap().0.count, 2);
+        assert!(row.seen_vertex.is_some());
         // The poses move the tori: an untrained-for-long model does not sit exactly on the
         // references, and neither does the target at rest.
         assert!(row.jacobian.pmd > 0.0 && row.no_transfer.pmd > 0.0);
@@ -171,12 +183,16 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
         .filter(|l| l.starts_with("| "))
         .skip(2)
         .collect();
-    assert_eq!(rows.len(), 5, "{table}");
+    assert_eq!(rows.len(), 8, "{table}");
     assert!(rows[0].starts_with("| Jacobian (ours, small) | 2 close + 1 wide |"));
     assert!(rows[1].starts_with("| vertex (Sec. 3.2, small) | 2 close + 1 wide |"));
     assert!(rows[2].starts_with("| no transfer (target at rest) | 2 close + 1 wide |"));
-    assert!(rows[3].contains("| 1 close + 1 wide refined |"));
-    assert!(rows[4].starts_with("| Jacobian + α (Sec. 3.4) |"));
+    assert!(
+        rows[3].starts_with("| Jacobian, training poses (paper's protocol) | 2 close + 1 wide |")
+    );
+    assert!(rows[5].starts_with("| no transfer, training poses | 2 close + 1 wide |"));
+    assert!(rows[6].contains("| 1 close + 1 wide refined |"));
+    assert!(rows[7].starts_with("| Jacobian + α (Sec. 3.4) |"));
     // The floor over all identities, as the table states it.
     let mut all = ErrorSummary::default();
     for t in targets {
@@ -186,7 +202,9 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
         rows[2].contains(&format!("| {:.4} |", all.pmd * 1e3)),
         "{table}"
     );
-    assert!(table.contains("3 identities (2 close, 1 wide) × 2 test poses each"));
+    assert!(
+        table.contains("3 identities (2 close, 1 wide) × 2 test poses each (and 2 training poses)")
+    );
     assert!(table.contains("α: 2 steps of batch"));
 
     // Rows: the refined close identity and the refined wide one; two poses of source,
@@ -209,6 +227,7 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
         assert_eq!(a.jacobian, b.jacobian);
         assert_eq!(a.vertex, b.vertex);
         assert_eq!(a.no_transfer, b.no_transfer);
+        assert_eq!(a.seen_jacobian, b.seen_jacobian);
         assert_eq!(
             a.refined.as_ref().map(|(e, f, _)| (e, f)),
             b.refined.as_ref().map(|(e, f, _)| (e, f))
@@ -469,7 +488,7 @@ impl npr_pipeline::protocol::ImageFeatures for QuadrantColours {
 
 fn quadrant_colours(image: &npr_render::Image) -> Vec<f32> {
     let (w, h) = (image.width(), image.height());
-    let mut sums = vec![0.0f32; 12];
+    let mut sums = [0.0f32; 12];
     for y in 0..h {
         for x in 0..w {
             let q = 2 * (2 * y / h) + 2 * x / w;

@@ -270,8 +270,15 @@ pub fn ood_stem(i: usize) -> String {
     format!("ood-{i:02}")
 }
 
-/// Generates the benchmark of `config` into `out` (created if needed); identities are
-/// generated in parallel. Overwrites existing files.
+/// Stem of test identity `i` in the source's training poses (the paper's protocol transfers
+/// training poses to the test identities).
+pub fn train_stem(i: usize) -> String {
+    format!("train-{i:02}")
+}
+
+/// Generates the benchmark of `config` into `out` (created if needed): the sets of
+/// [`BenchmarkPoses::sets`] and every test identity in the training poses ([`train_stem`]);
+/// identities are generated in parallel. Overwrites existing files.
 pub fn make_benchmark(
     model: &AnnyModel,
     config: &BenchmarkConfig,
@@ -283,8 +290,13 @@ pub fn make_benchmark(
     let poses = BenchmarkPoses::new(model, config)?;
     let identities = config.identities();
     let tests: Vec<(usize, MacroParams)> = identities.iter().copied().enumerate().collect();
-    let written = poses
-        .sets(&tests)
+    let mut specs = poses.sets(&tests);
+    specs.extend(tests.iter().map(|&(i, params)| SetSpec {
+        stem: train_stem(i),
+        params,
+        poses: &poses.train,
+    }));
+    let written = specs
         .par_iter()
         .map(|spec| {
             let set = resolution.posed_set(model, &spec.stem, &spec.params, spec.poses)?;

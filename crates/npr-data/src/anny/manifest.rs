@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::benchmark::{BenchmarkConfig, EXTENSION, ood_stem, test_stem};
+use super::benchmark::{BenchmarkConfig, EXTENSION, ood_stem, test_stem, train_stem};
 use super::identity_sampler::{CLOSE_SIGMA, WIDE_SIGMA};
 use super::macros::MacroParams;
 use super::pose_sampler::SamplerKind;
@@ -80,6 +80,10 @@ pub struct BenchmarkIdentity {
     /// The identity in the out-of-distribution poses.
     #[serde(default)]
     pub ood_file: String,
+    /// The identity in the source's training poses (empty in benchmarks made before
+    /// 2026-12-21).
+    #[serde(default)]
+    pub train_file: String,
     /// Its macro parameters.
     pub params: MacroParams,
     /// The standard deviation its parameters were drawn with around the source's: close
@@ -128,6 +132,7 @@ impl BenchmarkManifest {
                 .map(|(i, &params)| BenchmarkIdentity {
                     file: file(&test_stem(i)),
                     ood_file: file(&ood_stem(i)),
+                    train_file: file(&train_stem(i)),
                     params,
                     spread: if i < config.close {
                         CLOSE_SIGMA
@@ -171,11 +176,17 @@ impl BenchmarkManifest {
     }
 
     /// The benchmark in `dir` as one transfer set named `body-benchmark`: the source
-    /// identity's training poses, its test poses (all held out) with every test identity in
-    /// them as references, in the manifest's order (close first), and, when
-    /// `out_of_distribution` and the benchmark has them, the out-of-distribution poses likewise.
-    /// Fails naming the file that is missing or unreadable.
-    pub fn transfer_set(&self, dir: &Path, out_of_distribution: bool) -> Result<TransferSet> {
+    /// identity's training poses, its test poses (held out) with every test identity in them as
+    /// references, in the manifest's order (close first), then, where the benchmark has the
+    /// test identities in the training poses, the first `seen` training poses likewise (marked
+    /// seen: the paper's protocol); and, when `out_of_distribution` and the benchmark has them,
+    /// the out-of-distribution poses. Fails naming the file that is missing or unreadable.
+    pub fn transfer_set(
+        &self,
+        dir: &Path,
+        seen: usize,
+        out_of_distribution: bool,
+    ) -> Result<TransferSet> {
         let load = |file: &str| PoseSet::read_cache(dir.join(file));
         let targets = |file: fn(&BenchmarkIdentity) -> &str| {
             self.test_identities
@@ -183,9 +194,35 @@ impl BenchmarkManifest {
                 .map(|identity| load(file(identity)))
                 .collect::<Result<Vec<_>>>()
         };
-        let mut set = TransferSet::new(BENCHMARK_SET, load(&self.train)?).with_eval(
-            EvalPoses::new(load(&self.test_source)?, targets(|i| &i.file)?)?,
-        )?;
+        let train = load(&self.train)?;
+        let test = EvalPoses::new(load(&self.test_source)?, targets(|i| &i.file)?)?;
+        let has_seen = !self.test_identities.is_empty()
+            && self
+                .test_identities
+                .iter()
+                .all(|i| !i.train_file.is_empty());
+        let seen = if has_seen { seen.min(train.len()) } else { 0 };
+        let (eval, held_out) = if seen > 0 {
+            let first: Vec<usize> = (0..seen).collect();
+            let seen_targets = self
+                .test_identities
+                .iter()
+                .map(|i| load(&i.train_file)?.select(&first))
+                .collect::<Result<Vec<_>>>()?;
+            let (test_source, test_targets) = test.into_parts();
+            let source = concat(&test_source, &train.select(&first)?)?;
+            let targets = test_targets
+                .iter()
+                .zip(&seen_targets)
+                .map(|(a, b)| concat(a, b))
+                .collect::<Result<Vec<_>>>()?;
+            let marks = (0..source.len()).map(|i| i < test_source.len()).collect();
+            (EvalPoses::new(source, targets)?, marks)
+        } else {
+            let marks = vec![true; test.len()];
+            (test, marks)
+        };
+        let mut set = TransferSet::new(BENCHMARK_SET, train).with_eval_marked(eval, held_out)?;
         if out_of_distribution && self.ood_poses > 0 {
             set = set.with_out_of_distribution(EvalPoses::new(
                 load(&self.ood_source)?,
@@ -194,4 +231,11 @@ impl BenchmarkManifest {
         }
         Ok(set)
     }
+}
+
+/// The poses of `a` then those of `b` (same template), named after `a`.
+fn concat(a: &PoseSet, b: &PoseSet) -> Result<PoseSet> {
+    a.template().check_same_connectivity(b.template())?;
+    let poses = a.poses().iter().chain(b.poses()).cloned().collect();
+    PoseSet::new(a.name(), a.template().clone(), poses)
 }

@@ -33,7 +33,6 @@ pub use macros::{MacroParams, RACES};
 pub use model::{AnnyModel, BODY_VERTICES, Target, read_target};
 pub use pose_sampler::{AngleDraw, MAX_INSIDE_TORSO, PoseSampler, SamplerKind};
 pub use retopology::{
-    Alignment, ClosestPoint, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE, closest_on_triangle,
-    closest_points, mean_distance, read_topology_file,
+    Alignment, REDUCED_TOPOLOGY, Retopology, TOPOLOGY_SCALE, mean_distance, read_topology_file,
 };
 pub use rig::{Bone, Joints, Placement, Rig};

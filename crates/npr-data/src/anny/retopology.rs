@@ -7,14 +7,15 @@
 //!   frame. [`Retopology::alignment`] measures the fit.
 //! - mapping: each low-resolution vertex `u` gets its closest point on the rest body
 //!   (`13380` vertices, `26756` faces of [`AnnyModel::body`]): face `f` and barycentric
-//!   coordinates `β`. Every per-vertex quantity `q` of the body (the positions of any identity,
+//!   coordinates `β`, exact (npr-geom's [`ClosestPointIndex`], a BVH; of equally close faces the
+//!   lowest-numbered). Every per-vertex quantity `q` of the body (the positions of any identity,
 //!   hence every morph target, and every skinning weight) maps as `q(u) = Σ_k β_k q(f_k)`.
 //! - output: `V  #U by 3` with the topology's face list (polygons fan-triangulated), shared by
 //!   every identity and pose.
 
 use std::path::Path;
 
-use npr_geom::sampling::KnnIndex;
+use npr_geom::sampling::ClosestPointIndex;
 use npr_geom::{DVec3, TriMesh};
 use npr_io::obj::read_obj;
 
@@ -27,9 +28,6 @@ pub const TOPOLOGY_SCALE: f64 = 10.0;
 
 /// The reduced topology with 1229 vertices (`notoes_collapse10pc.obj`).
 pub const REDUCED_TOPOLOGY: &str = "notoes_collapse10pc";
-
-/// Body vertices searched around each query (their incident faces are tested).
-const CANDIDATES: usize = 12;
 
 /// Closest-point distances of a topology to the body surface, in base units (decimetres).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -80,17 +78,17 @@ impl Retopology {
     /// Maps the body onto `mesh` (already in base coordinates).
     pub fn new(model: &AnnyModel, mesh: TriMesh) -> Result<Self> {
         let body = model.body();
-        let (map, distances) = closest_points(body, mesh.positions())?;
-        let mean = distances.iter().sum::<f64>() / distances.len().max(1) as f64;
-        let max = distances.iter().copied().fold(0.0, f64::max);
+        let closest = ClosestPointIndex::new(body).closest_all(mesh.positions());
+        let mean = closest.iter().map(|c| c.distance).sum::<f64>() / closest.len().max(1) as f64;
+        let max = closest.iter().map(|c| c.distance).fold(0.0, f64::max);
         let alignment = Alignment {
             mean,
             max,
             body_height: body.bounding_box().extent().y,
         };
-        let map: Vec<([u32; 3], [f64; 3])> = map
-            .into_iter()
-            .map(|(f, beta)| (body.faces()[f as usize], beta))
+        let map: Vec<([u32; 3], [f64; 3])> = closest
+            .iter()
+            .map(|c| (body.faces()[c.face as usize], c.barycentric))
             .collect();
         let w = model.weights();
         let rows = map
@@ -158,82 +156,10 @@ impl Retopology {
     }
 }
 
-/// A closest point on a mesh: face index and barycentric coordinates.
-pub type ClosestPoint = (u32, [f64; 3]);
-
-/// Closest point of `p` on triangle `abc`: barycentric coordinates (Ericson, Real-Time
-/// Collision Detection, 5.1.5).
-pub fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return [1.0, 0.0, 0.0];
-    }
-    let bp = p - b;
-    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return [0.0, 1.0, 0.0];
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return [1.0 - v, v, 0.0];
-    }
-    let cp = p - c;
-    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return [0.0, 0.0, 1.0];
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return [1.0 - w, 0.0, w];
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return [0.0, 1.0 - w, w];
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let (v, w) = (vb * denom, vc * denom);
-    [1.0 - v - w, v, w]
-}
-
-/// For each query: the closest face of `mesh` with barycentric coordinates, and the distance.
-/// Faces incident to the 12 nearest vertices of each query are tested.
-pub fn closest_points(mesh: &TriMesh, queries: &[DVec3]) -> Result<(Vec<ClosestPoint>, Vec<f64>)> {
-    let v = mesh.positions();
-    let mut incident = vec![Vec::new(); v.len()];
-    for (f, t) in mesh.faces().iter().enumerate() {
-        for &i in t {
-            incident[i as usize].push(f as u32);
-        }
-    }
-    let knn = KnnIndex::new(v)?.query(queries, CANDIDATES.min(v.len()))?;
-    let mut map = Vec::with_capacity(queries.len());
-    let mut dist = Vec::with_capacity(queries.len());
-    for (q, &p) in queries.iter().enumerate() {
-        let mut best = (f64::INFINITY, 0u32, [1.0, 0.0, 0.0]);
-        for &n in knn.of(q) {
-            for &f in &incident[n as usize] {
-                let t = mesh.faces()[f as usize].map(|i| v[i as usize]);
-                let b = closest_on_triangle(p, t[0], t[1], t[2]);
-                let d = p.distance(b[0] * t[0] + b[1] * t[1] + b[2] * t[2]);
-                if d < best.0 {
-                    best = (d, f, b);
-                }
-            }
-        }
-        map.push((best.1, best.2));
-        dist.push(best.0);
-    }
-    Ok((map, dist))
-}
-
 /// Mean closest-point distance of `points` to `mesh`.
-pub fn mean_distance(mesh: &TriMesh, points: &[DVec3]) -> Result<f64> {
-    let (_, d) = closest_points(mesh, points)?;
-    Ok(d.iter().sum::<f64>() / d.len().max(1) as f64)
+pub fn mean_distance(mesh: &TriMesh, points: &[DVec3]) -> f64 {
+    let closest = ClosestPointIndex::new(mesh).closest_all(points);
+    closest.iter().map(|c| c.distance).sum::<f64>() / closest.len().max(1) as f64
 }
 
 /// Reads `topology/<name>.obj` in file coordinates.

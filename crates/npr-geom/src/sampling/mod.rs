@@ -1,7 +1,9 @@
 //! Point sampling and spatial queries.
 
+mod closest_point;
 mod fps;
 mod knn;
 
+pub use closest_point::{ClosestPoint, ClosestPointIndex, closest_on_triangle};
 pub use fps::{FpsSample, farthest_point_sampling};
 pub use knn::{KnnIndex, Neighbours};

@@ -23,7 +23,8 @@ pub const WATCHED_TARGETS: [usize; 2] = [0, 10];
 /// Identities drawn with a spread below this are "close", the others "wide".
 const CLOSE_BELOW: f64 = 0.1;
 
-/// A body benchmark: the transfer set and each test identity's spread.
+/// A body benchmark: the transfer set (test poses held out; training poses on the test
+/// identities, when there, seen) and each test identity's spread.
 #[derive(Clone, Debug)]
 pub struct BodyBenchmark {
     /// Where it came from, as the report names it (the benchmark folder).
@@ -36,12 +37,14 @@ pub struct BodyBenchmark {
 }
 
 impl BodyBenchmark {
-    /// The benchmark folder `dir` (`cargo xtask make-body-benchmark` writes one).
-    pub fn open(dir: &Path) -> Result<Self> {
+    /// The benchmark folder `dir` (`cargo xtask make-body-benchmark` writes one), with the first
+    /// `seen` training poses on the test identities where the benchmark has them (the paper's
+    /// protocol rows).
+    pub fn open(dir: &Path, seen: usize) -> Result<Self> {
         let manifest = BenchmarkManifest::read(dir)?;
         Ok(Self {
             label: dir.display().to_string(),
-            set: manifest.transfer_set(dir, false)?,
+            set: manifest.transfer_set(dir, seen, false)?,
             spreads: manifest.test_identities.iter().map(|i| i.spread).collect(),
         })
     }
@@ -101,6 +104,16 @@ pub struct IdentityRow {
     pub vertex: Option<(ErrorSummary, FlipSummary)>,
     /// The target at rest against the references.
     pub no_transfer: ErrorSummary,
+    /// The paper's protocol: the Jacobian variant's errors and inverted faces on the
+    /// source's training poses transferred to the identity (`None` without them).
+    #[serde(default)]
+    pub seen_jacobian: Option<(ErrorSummary, FlipSummary)>,
+    /// The vertex variant's, likewise.
+    #[serde(default)]
+    pub seen_vertex: Option<(ErrorSummary, FlipSummary)>,
+    /// The target at rest against the training poses on it.
+    #[serde(default)]
+    pub seen_no_transfer: Option<ErrorSummary>,
 }
 
 /// The body protocol's figures (`results.json`).
@@ -116,6 +129,9 @@ pub struct BodyResults {
     pub steps: u64,
     /// Test poses per identity.
     pub test_poses: usize,
+    /// Training poses per identity of the paper's protocol rows (0: none).
+    #[serde(default)]
+    pub seen_poses: usize,
     /// Training seconds of the Jacobian and the vertex variant (0 when not trained here).
     pub train_seconds: [f64; 2],
     /// Evaluation seconds, likewise.
@@ -145,12 +161,13 @@ pub fn body_protocol(
 ) -> Result<BodyReport> {
     let on_event: &mut dyn FnMut(ProtocolEvent<'_>) = &mut on_event;
     let invalid = |name, message: String| PipelineError::InvalidArgument { name, message };
-    let eval = bench.set.eval().ok_or_else(|| {
+    let eval = bench.set.held_out()?.ok_or_else(|| {
         invalid(
             "benchmark",
             format!("{} has no test poses to evaluate", bench.label),
         )
     })?;
+    let seen = bench.set.seen()?;
     let identities = eval.targets().len();
     if bench.spreads.len() != identities {
         return Err(invalid(
@@ -197,6 +214,7 @@ pub fn body_protocol(
     let mut models = Vec::new();
     let (mut train_seconds, mut eval_seconds) = ([0.0; 2], [0.0; 2]);
     let mut reports: Vec<EvalReport> = Vec::new();
+    let mut seen_reports: Vec<EvalReport> = Vec::new();
     let mut refined: Option<(EvalReport, Vec<Option<f64>>)> = None;
     let mut fit_options = None;
     let mut alphas: Vec<Option<Refinement>> = Vec::new();
@@ -215,7 +233,7 @@ pub fn body_protocol(
         let (summary, model) = train(&data, options, &dir, &protocol.training, run, on_event)?;
         train_seconds[k] = summary.train_seconds;
         let t = Instant::now();
-        let set = EvalSet::new(&model, eval, Some(&picked))?;
+        let set = EvalSet::new(&model, &eval, Some(&picked))?;
         on_event(ProtocolEvent::CountStarted {
             total: poses as u64,
         });
@@ -233,6 +251,17 @@ pub fn body_protocol(
             eval_seconds[k]
         )));
         reports.push(report);
+        if let Some(seen) = &seen {
+            let seen_set = EvalSet::new(&model, seen, None)?;
+            let report = seen_set.evaluate(&model, || {})?;
+            on_event(ProtocolEvent::Note(&format!(
+                "{variant} on {} training poses: transfer {}; no transfer {}",
+                seen.len(),
+                report.transfer(),
+                report.no_transfer()
+            )));
+            seen_reports.push(report);
+        }
         if variant == Variant::Jacobian
             && let Some(settings) = &protocol.refine
         {
@@ -293,6 +322,13 @@ pub fn body_protocol(
                 .get(1)
                 .map(|r| (r.targets[i].transfer, r.targets[i].flips.clone())),
             no_transfer: reports[0].targets[i].no_transfer,
+            seen_jacobian: seen_reports
+                .first()
+                .map(|r| (r.targets[i].transfer, r.targets[i].flips.clone())),
+            seen_vertex: seen_reports
+                .get(1)
+                .map(|r| (r.targets[i].transfer, r.targets[i].flips.clone())),
+            seen_no_transfer: seen_reports.first().map(|r| r.targets[i].no_transfer),
         })
         .collect();
     let results = BodyResults {
@@ -301,6 +337,7 @@ pub fn body_protocol(
         faces: data.train().face_count(),
         steps: protocol.steps,
         test_poses: poses,
+        seen_poses: seen.as_ref().map_or(0, |s| s.len()),
         train_seconds,
         eval_seconds,
         identities,
@@ -339,6 +376,15 @@ impl BodyResults {
             }),
             ("no transfer (target at rest)", false, |i| {
                 Some((&i.no_transfer, None))
+            }),
+            ("Jacobian, training poses (paper's protocol)", false, |i| {
+                i.seen_jacobian.as_ref().map(|(e, f)| (e, Some(f)))
+            }),
+            ("vertex, training poses (paper's protocol)", false, |i| {
+                i.seen_vertex.as_ref().map(|(e, f)| (e, Some(f)))
+            }),
+            ("no transfer, training poses", false, |i| {
+                i.seen_no_transfer.as_ref().map(|e| (e, None))
             }),
         ];
         if self.identities.iter().any(|i| i.refined.is_some()) {
@@ -408,11 +454,16 @@ impl BodyResults {
             .count();
         let _ = writeln!(
             s,
-            "\n{} identities ({close} close, {} wide) × {} test poses each, {} vertices / {} \
+            "\n{} identities ({close} close, {} wide) × {} test poses each{}, {} vertices / {} \
              faces; {} steps per variant (train {:.0} s / {:.0} s, evaluation {:.0} s / {:.0} s).",
             self.identities.len(),
             self.identities.len() - close,
             self.test_poses,
+            if self.seen_poses > 0 {
+                format!(" (and {} training poses)", self.seen_poses)
+            } else {
+                String::new()
+            },
             self.vertices,
             self.faces,
             self.steps,
