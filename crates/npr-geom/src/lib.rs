@@ -3,7 +3,8 @@
 //! The geometry kernel of npr, in f64: triangle meshes whose poses share one face list,
 //! validation with precise errors, cleaning that returns the vertex map so every pose of a
 //! template is cleaned the same way, unit-cube normalization, libigl-compatible differential
-//! operators, farthest point sampling and k-nearest-neighbour queries. Mesh files are npr-io's.
+//! operators, farthest point sampling and k-nearest-neighbour queries, and (feature
+//! `closest-points`) closest points on a mesh through a BVH. Mesh files are npr-io's.
 //!
 //! Shape contracts follow libigl's notation: `V  #V by 3` vertex positions, `F  #F by 3` faces,
 //! `G  3#F by #V` gradient operator, and so on; each operator documents its layout.
