@@ -99,7 +99,7 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     let bench = BodyBenchmark::open(&dir, seen)?;
     let eval = bench
         .set
-        .eval()
+        .held_out()?
         .context("the benchmark has no test poses")?;
     println!(
         "body benchmark {}: {} train poses, {} identities × {} of {} test poses, {} vertices \
@@ -139,6 +139,11 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
     std::fs::write(&md, &table)?;
     let grid = out.join("grid.png");
     write_rows(&report.picture_rows()?, View::Front, &grid)?;
+    if let Some(rows) = report.seen_picture_rows() {
+        let seen_grid = out.join("grid-training-poses.png");
+        write_rows(&rows?, View::Front, &seen_grid)?;
+        println!("training-pose grid: {}", seen_grid.display());
+    }
     println!("{table}");
     println!(
         "results: {}\nreport:  {}\ngrid:    {}",

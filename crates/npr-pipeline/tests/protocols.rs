@@ -213,6 +213,13 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
     assert_eq!(pictures.len(), 2);
     assert!(pictures.iter().all(|row| row.len() == 10));
     assert_eq!(pictures[1][1].1, "identity-2 reference");
+    let seen_pictures = report.seen_picture_rows().unwrap().unwrap();
+    assert_eq!(seen_pictures.len(), 2);
+    assert_ne!(
+        seen_pictures[0][0].0.positions(),
+        pictures[0][0].0.positions(),
+        "training poses, not test poses"
+    );
 
     let json = serde_json::to_string(r).unwrap();
     let back: npr_pipeline::protocol::BodyResults = serde_json::from_str(&json).unwrap();

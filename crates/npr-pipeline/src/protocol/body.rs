@@ -148,6 +148,8 @@ pub struct BodyReport {
     /// The figures.
     pub results: BodyResults,
     models: Vec<(PoseModel, EvalSet)>,
+    /// Per model: the training poses on the identities (the paper's protocol), when there.
+    seen_sets: Vec<EvalSet>,
     alphas: Vec<Option<Refinement>>,
 }
 
@@ -215,6 +217,7 @@ pub fn body_protocol(
     let (mut train_seconds, mut eval_seconds) = ([0.0; 2], [0.0; 2]);
     let mut reports: Vec<EvalReport> = Vec::new();
     let mut seen_reports: Vec<EvalReport> = Vec::new();
+    let mut seen_sets = Vec::new();
     let mut refined: Option<(EvalReport, Vec<Option<f64>>)> = None;
     let mut fit_options = None;
     let mut alphas: Vec<Option<Refinement>> = Vec::new();
@@ -254,6 +257,7 @@ pub fn body_protocol(
         if let Some(seen) = &seen {
             let seen_set = EvalSet::new(&model, seen, None)?;
             let report = seen_set.evaluate(&model, || {})?;
+            seen_sets.push(seen_set);
             on_event(ProtocolEvent::Note(&format!(
                 "{variant} on {} training poses: transfer {}; no transfer {}",
                 seen.len(),
@@ -346,6 +350,7 @@ pub fn body_protocol(
     Ok(BodyReport {
         results,
         models,
+        seen_sets,
         alphas,
     })
 }
@@ -508,7 +513,20 @@ impl BodyReport {
     /// per test pose 0 and 1: source, reference, Jacobian, Jacobian + α where the identity has
     /// one, vertex where trained.
     pub fn picture_rows(&self) -> Result<Vec<PictureRow>> {
-        let (jac, jac_set) = &self.models[0];
+        let sets: Vec<&EvalSet> = self.models.iter().map(|(_, set)| set).collect();
+        self.rows_of(&sets)
+    }
+
+    /// The same rows for training poses 0 and 1 (the paper's protocol; `None` without them).
+    pub fn seen_picture_rows(&self) -> Option<Result<Vec<PictureRow>>> {
+        (!self.seen_sets.is_empty())
+            .then(|| self.rows_of(&self.seen_sets.iter().collect::<Vec<_>>()))
+    }
+
+    /// Rows of the picture of `sets` (one per model, in the models' order).
+    fn rows_of(&self, sets: &[&EvalSet]) -> Result<Vec<PictureRow>> {
+        let jac = &self.models[0].0;
+        let jac_set = sets[0];
         let spreads: Vec<f64> = self.results.identities.iter().map(|i| i.spread).collect();
         let n = jac_set.targets().len();
         let refined = |i: usize| self.alphas.get(i).is_some_and(Option::is_some);
@@ -546,7 +564,7 @@ impl BodyReport {
                     let refined = jac.decode(&jac.refine(&latent, alpha)?, target)?;
                     row.push((refined, "Jacobian + alpha".to_owned(), colors::REFINED));
                 }
-                if let Some((vert, vert_set)) = self.models.get(1) {
+                if let (Some((vert, _)), Some(vert_set)) = (self.models.get(1), sets.get(1)) {
                     let vs = &vert_set.source_poses()[p];
                     let b =
                         vert.decode(&vert.extract_prepared(vs)?, vert_set.targets()[t].target())?;
