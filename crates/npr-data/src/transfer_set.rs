@@ -97,6 +97,34 @@ impl EvalPoses {
 ///   on the targets, so generalization is measured rather than assumed
 ///
 /// The evaluated poses are those of `train`'s template: same vertex count and faces.
+///
+/// ```
+/// use npr_data::{EvalPoses, PoseSet, TransferSet};
+/// use npr_geom::{DVec3, primitives::torus};
+///
+/// // Pose k of a torus: lifted by k / 10 of its x² (the same pose on any torus).
+/// let posed = |name: &str, minor: f64, poses: std::ops::Range<usize>| {
+///     let template = torus(12, 6, 1.0, minor, 0.0, 0).unwrap();
+///     let poses = poses
+///         .map(|k| {
+///             let lift = |p: &DVec3| *p + DVec3::Z * (0.1 * k as f64 * p.x * p.x);
+///             let p = template.positions().iter().map(lift).collect();
+///             template.with_positions(format!("{name} {k}"), p).unwrap()
+///         })
+///         .collect();
+///     PoseSet::new(name, template, poses).unwrap()
+/// };
+/// // Train on poses 0–3 of the source; evaluate poses 4–7 on a thicker torus, the last two of
+/// // them training poses measured for comparison.
+/// let eval = EvalPoses::new(posed("source", 0.3, 4..8), vec![posed("thick", 0.4, 4..8)])?;
+/// let set = TransferSet::new("tori", posed("source", 0.3, 0..4))
+///     .with_eval_marked(eval, vec![true, true, false, false])?;
+/// assert_eq!(set.held_out()?.unwrap().len(), 2);
+/// // A training watches the first held-out pose on every target.
+/// let watched = set.watched(1, None)?;
+/// assert_eq!(watched.eval().unwrap().targets()[0].pose_names().next(), Some("thick 4"));
+/// # Ok::<(), npr_data::DataError>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct TransferSet {
     name: String,
