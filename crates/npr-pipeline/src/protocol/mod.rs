@@ -1,15 +1,21 @@
-//! The evaluation protocols behind docs/results.md, as library code a test runs on a tiny set:
-//! [`body_protocol`] (both variants trained on one body identity, transferred to the
-//! benchmark's test identities, next to the no-transfer floor) and [`animal_protocol`]
-//! (one Sumner & Popović pair: held-out and training poses against the deformation-transfer
-//! references) and [`generation_protocol`] (poses sampled from a model's diffusion model, scored
-//! with COV, MMD and 1-NNA against held-out poses) and [`image_protocol`] (FID, KID and the
-//! identity classifier's accuracy on renders of transfers between animal identities). Each
-//! trains (or reuses finished trainings in its output folder), fits α when
-//! asked, and returns a typed report that renders its markdown table and its picture rows.
+//! The evaluation protocols behind docs/results.md, as library code a test runs on a tiny set
+//! (`tests/protocols.rs`):
 //!
-//! The protocols print nothing: they tell a [`ProtocolEvent`] callback what they do, and the
-//! drivers (`cargo xtask eval-body`, `eval-animals`) turn the events into lines and bars.
+//! - [`body_protocol`]: both variants trained on one body identity, transferred to the
+//!   benchmark's test identities (unseen test poses, and training poses: the paper's protocol),
+//!   next to the no-transfer floor, with α on chosen identities;
+//! - [`animal_protocol`]: one Sumner & Popović pair, held-out and training poses against the
+//!   deformation-transfer references, with α;
+//! - [`generation_protocol`]: poses sampled from a model's diffusion model, scored with COV, MMD
+//!   and 1-NNA against held-out poses beside a Gaussian floor and the training-pose ceiling;
+//! - [`image_protocol`]: FID, KID and the identity classifier's accuracy on renders of
+//!   transfers between animal identities.
+//!
+//! Those that train reuse or resume finished trainings, fits and classifiers in their output
+//! folder; each returns a typed report that renders its markdown table and its picture rows. The
+//! protocols print nothing: they tell a [`ProtocolEvent`] callback what they do, and the drivers
+//! (`cargo xtask eval-body`, `eval-animals`, `eval-generate`, `eval-images`) turn the events into
+//! lines and bars.
 
 mod animals;
 mod body;
