@@ -97,22 +97,26 @@ pub fn eval_body(args: &EvalBodyArgs) -> Result<()> {
         args.test_poses
     };
     let bench = BodyBenchmark::open(&dir, seen)?;
-    let eval = bench
+    // Counted from the marks: the protocol copies the held-out poses out itself.
+    let identities = bench
         .set
-        .held_out()?
-        .context("the benchmark has no test poses")?;
+        .eval()
+        .context("the benchmark has no test poses")?
+        .targets()
+        .len();
+    let test_poses = bench.set.held_out_marks().iter().filter(|&&h| h).count();
     println!(
         "body benchmark {}: {} train poses, {} identities × {} of {} test poses, {} vertices \
          (loaded in {:.1} s)",
         dir.display(),
         bench.set.train().len(),
-        eval.targets().len(),
+        identities,
         if args.test_poses == 0 {
-            eval.len()
+            test_poses
         } else {
-            args.test_poses.min(eval.len())
+            args.test_poses.min(test_poses)
         },
-        eval.len(),
+        test_poses,
         bench.set.train().vertex_count(),
         t.elapsed().as_secs_f64()
     );

@@ -166,7 +166,7 @@ impl TransferSet {
                 ),
             });
         }
-        self.check_topology(&eval, "evaluation")?;
+        self.check_mesh(eval.source(), "evaluation source")?;
         self.eval = Some(eval);
         self.held_out = held_out;
         Ok(self)
@@ -174,20 +174,21 @@ impl TransferSet {
 
     /// Also evaluates on `poses` from another distribution.
     pub fn with_out_of_distribution(mut self, poses: EvalPoses) -> Result<Self> {
-        self.check_topology(&poses, "out-of-distribution")?;
+        self.check_mesh(poses.source(), "out-of-distribution source")?;
         self.out_of_distribution = Some(poses);
         Ok(self)
     }
 
-    fn check_topology(&self, eval: &EvalPoses, what: &str) -> Result<()> {
+    /// Fails unless `set` is of the training template's mesh (vertex count and faces).
+    fn check_mesh(&self, set: &PoseSet, what: &str) -> Result<()> {
         self.train
             .template()
-            .check_same_connectivity(eval.source().template())
+            .check_same_connectivity(set.template())
             .map_err(|e| DataError::Inconsistent {
                 set: self.name.clone(),
                 message: format!(
-                    "the {what} source {} is not the training template's mesh: {e}",
-                    eval.source().name()
+                    "the {what} {} is not the training template's mesh: {e}",
+                    set.name()
                 ),
             })
     }
@@ -226,14 +227,19 @@ impl TransferSet {
         let Some(eval) = &self.eval else {
             return Ok(None);
         };
-        let poses: Vec<usize> = (0..eval.len())
-            .filter(|&i| self.held_out[i] == held_out)
-            .collect();
+        let poses = self.poses_marked(held_out);
         if poses.is_empty() {
             return Ok(None);
         }
         let all: Vec<usize> = (0..eval.targets().len()).collect();
         eval.select(&poses, &all).map(Some)
+    }
+
+    /// Indices into the evaluated poses of those marked `held_out`.
+    fn poses_marked(&self, held_out: bool) -> Vec<usize> {
+        (0..self.held_out.len())
+            .filter(|&i| self.held_out[i] == held_out)
+            .collect()
     }
 
     /// The out-of-distribution poses.
@@ -246,10 +252,11 @@ impl TransferSet {
     /// poses stay.
     pub fn watched(&self, poses: usize, targets: Option<&[usize]>) -> Result<Self> {
         let mut watched = Self::new(self.name.clone(), self.train.clone());
-        if let Some(held) = self.held_out()? {
-            let all: Vec<usize> = (0..held.targets().len()).collect();
-            let first: Vec<usize> = (0..poses.min(held.len())).collect();
-            watched = watched.with_eval(held.select(&first, targets.unwrap_or(&all))?)?;
+        let first: Vec<usize> = self.poses_marked(true).into_iter().take(poses).collect();
+        if let Some(eval) = self.eval.as_ref().filter(|_| !first.is_empty()) {
+            // Only the watched poses and targets are copied, not every held-out pose first.
+            let all: Vec<usize> = (0..eval.targets().len()).collect();
+            watched = watched.with_eval(eval.select(&first, targets.unwrap_or(&all))?)?;
         }
         watched.out_of_distribution = self.out_of_distribution.clone();
         Ok(watched)
@@ -258,16 +265,7 @@ impl TransferSet {
     /// The set with training poses `train` instead (the same template's topology, e.g. more
     /// poses of the same identity).
     pub fn with_train(self, train: PoseSet) -> Result<Self> {
-        self.train
-            .template()
-            .check_same_connectivity(train.template())
-            .map_err(|e| DataError::Inconsistent {
-                set: self.name.clone(),
-                message: format!(
-                    "the training poses {} are not the template's mesh: {e}",
-                    train.name()
-                ),
-            })?;
+        self.check_mesh(&train, "new training poses")?;
         Ok(Self { train, ..self })
     }
 }

@@ -163,13 +163,20 @@ pub fn body_protocol(
 ) -> Result<BodyReport> {
     let on_event: &mut dyn FnMut(ProtocolEvent<'_>) = &mut on_event;
     let invalid = |name, message: String| PipelineError::InvalidArgument { name, message };
-    let eval = bench.set.held_out()?.ok_or_else(|| {
-        invalid(
-            "benchmark",
-            format!("{} has no test poses to evaluate", bench.label),
-        )
-    })?;
-    let seen = bench.set.seen()?;
+    // Poses are picked by index from the evaluated set: nothing is copied out of it.
+    let marks = bench.set.held_out_marks();
+    let held: Vec<usize> = (0..marks.len()).filter(|&i| marks[i]).collect();
+    let seen: Vec<usize> = (0..marks.len()).filter(|&i| !marks[i]).collect();
+    let eval = bench
+        .set
+        .eval()
+        .filter(|_| !held.is_empty())
+        .ok_or_else(|| {
+            invalid(
+                "benchmark",
+                format!("{} has no test poses to evaluate", bench.label),
+            )
+        })?;
     let identities = eval.targets().len();
     if bench.spreads.len() != identities {
         return Err(invalid(
@@ -202,11 +209,11 @@ pub fn body_protocol(
         ));
     }
     let poses = if protocol.test_poses == 0 {
-        eval.len()
+        held.len()
     } else {
-        protocol.test_poses.min(eval.len())
+        protocol.test_poses.min(held.len())
     };
-    let picked: Vec<usize> = (0..poses).collect();
+    let picked = &held[..poses];
     let watched_targets: Vec<usize> = WATCHED_TARGETS
         .into_iter()
         .filter(|&t| t < identities)
@@ -236,7 +243,7 @@ pub fn body_protocol(
         let (summary, model) = train(&data, options, &dir, &protocol.training, run, on_event)?;
         train_seconds[k] = summary.train_seconds;
         let t = Instant::now();
-        let set = EvalSet::new(&model, &eval, Some(&picked))?;
+        let set = EvalSet::new(&model, eval, Some(picked))?;
         on_event(ProtocolEvent::CountStarted {
             total: poses as u64,
         });
@@ -254,8 +261,8 @@ pub fn body_protocol(
             eval_seconds[k]
         )));
         reports.push(report);
-        if let Some(seen) = &seen {
-            let seen_set = EvalSet::new(&model, seen, None)?;
+        if !seen.is_empty() {
+            let seen_set = EvalSet::new(&model, eval, Some(&seen))?;
             let report = seen_set.evaluate(&model, || {})?;
             seen_sets.push(seen_set);
             on_event(ProtocolEvent::Note(&format!(
@@ -341,7 +348,7 @@ pub fn body_protocol(
         faces: data.train().face_count(),
         steps: protocol.steps,
         test_poses: poses,
-        seen_poses: seen.as_ref().map_or(0, |s| s.len()),
+        seen_poses: seen.len(),
         train_seconds,
         eval_seconds,
         identities,

@@ -115,10 +115,18 @@ pub fn generation_protocol(
     let t = Instant::now();
     let generated = model.generate(diffusion, protocol.count, &protocol.sample, |_| {})?;
     let sample_seconds = t.elapsed().as_secs_f64();
-    let floor = gaussian_floor(&training, protocol.count, protocol.sample.seed, model)?;
-
     let training_rows: Vec<Vec<f32>> = training.iter().map(flat).collect::<Result<_>>()?;
-    let std = element_std(&training_rows);
+    let (mean, spread) = element_mean_std(&training_rows);
+    let floor = gaussian_floor(
+        &training,
+        &mean,
+        &spread,
+        protocol.count,
+        protocol.sample.seed,
+        model,
+    )?;
+    // The distances' unit: the training spread, kept off zero for elements that never vary.
+    let std: Vec<f32> = spread.iter().map(|s| s.max(1e-6)).collect();
     let held_out_rows: Vec<Vec<f32>> = eval
         .source_poses()
         .iter()
@@ -229,16 +237,16 @@ fn flat(l: &PoseLatent) -> Result<Vec<f32>> {
     Ok(row.flatten_all()?.to_vec1::<f32>()?)
 }
 
-/// Per element: the standard deviation over `rows` (at least 1e-6).
-fn element_std(rows: &[Vec<f32>]) -> Vec<f32> {
+/// Per element: the mean and the (population) standard deviation over `rows`.
+fn element_mean_std(rows: &[Vec<f32>]) -> (Vec<f32>, Vec<f32>) {
     let n = rows.len() as f32;
-    (0..rows[0].len())
-        .map(|i| {
-            let m = rows.iter().map(|r| r[i]).sum::<f32>() / n;
-            let v = rows.iter().map(|r| (r[i] - m).powi(2)).sum::<f32>() / n;
-            v.sqrt().max(1e-6)
-        })
-        .collect()
+    let mean: Vec<f32> = (0..rows[0].len())
+        .map(|i| rows.iter().map(|r| r[i]).sum::<f32>() / n)
+        .collect();
+    let std = (0..rows[0].len())
+        .map(|i| (rows.iter().map(|r| (r[i] - mean[i]).powi(2)).sum::<f32>() / n).sqrt())
+        .collect();
+    (mean, std)
 }
 
 /// Median over `latents` of the RMS distance (in per-element training standard deviations) to
@@ -271,29 +279,23 @@ fn nearest_training_distance(
     d[d.len() / 2]
 }
 
-/// Latents from a diagonal Gaussian fitted to `training` (mean and standard deviation of every
-/// keypoint coordinate and feature), with the training latents' anchors.
+/// Latents from the diagonal Gaussian `mean`, `std` fitted to the `training` latents (every
+/// keypoint coordinate and feature, flattened as [`flat`] does), with their anchors.
 fn gaussian_floor(
     training: &[PoseLatent],
+    mean: &[f32],
+    std: &[f32],
     count: usize,
     seed: u64,
     model: &PoseModel,
 ) -> Result<Vec<PoseLatent>> {
-    let rows: Vec<Vec<f32>> = training.iter().map(flat).collect::<Result<_>>()?;
-    let n = rows.len() as f32;
-    let mean: Vec<f32> = (0..rows[0].len())
-        .map(|i| rows.iter().map(|r| r[i]).sum::<f32>() / n)
-        .collect();
-    let std: Vec<f32> = (0..rows[0].len())
-        .map(|i| (rows.iter().map(|r| (r[i] - mean[i]).powi(2)).sum::<f32>() / n).sqrt())
-        .collect();
     let (k, d) = training[0].features().dims2()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| {
             let v: Vec<f32> = mean
                 .iter()
-                .zip(&std)
+                .zip(std)
                 .map(|(m, s)| {
                     let z: f32 = StandardNormal.sample(&mut rng);
                     m + s * z
