@@ -5,16 +5,17 @@
 use clap::Args;
 use npr_pipeline::protocol::RefineSettings;
 
-/// How the drivers fit α (defaults: `FitOptions::for_nets`, the paper's loss weights).
+/// How the drivers fit α (defaults: `FitOptions::for_nets`).
 #[derive(Args, Debug, Clone)]
 pub struct RefineArgs {
     /// Steps of each target's α fit; 0: no refined rows.
     #[arg(long, default_value_t = 200)]
     pub refine_steps: u64,
-    /// Adam's learning rate of the α fits (default: 1e-4).
+    /// Adam's learning rate of the α fits (default: 1e-3).
     #[arg(long)]
     pub refine_lr: Option<f64>,
-    /// λ_lap, λ_edge and λ_reg of the α fits, comma-separated (default: the paper's 1,1,5e-2).
+    /// λ_lap, λ_edge and λ_reg of the α fits, comma-separated (default: 1,1,5e-4; the paper's
+    /// printed weights are 1,1,5e-2).
     #[arg(long, value_parser = parse_weights)]
     pub refine_weights: Option<[f64; 3]>,
 }

@@ -31,13 +31,14 @@ pub struct RefineArgs {
     /// Optimizer steps (default: 200).
     #[arg(long)]
     steps: Option<u64>,
-    /// Adam's learning rate (default: 1e-4).
+    /// Adam's learning rate (default: 1e-3).
     #[arg(long)]
     lr: Option<f64>,
     /// Latents per step (default: 2).
     #[arg(long)]
     batch: Option<usize>,
-    /// λ_reg, the weight of the latent regularizer (default: the paper's 5e-2).
+    /// λ_reg, the weight of the latent regularizer (default: 5e-4; the paper prints 5e-2 for
+    /// summed terms where ours are means, see docs/results.md).
     #[arg(long)]
     reg: Option<f64>,
     /// Seed of α's initialization and of the batches.

@@ -1,6 +1,6 @@
 //! The pose appliers h: ([`PoseLatent`], target template) → per-face Jacobians or vertices.
 
-use candle_core::{Device, Module, Tensor};
+use candle_core::{Device, Module, Tensor, Var};
 use candle_nn::VarBuilder;
 use npr_geom::DVec3;
 use npr_geom::sampling::KnnIndex;
@@ -16,6 +16,18 @@ use crate::{ApplierConfig, NetsError, PoseLatent, Result, Variant};
 /// applier_large`): 256 → 776 ms, 512 → 762, 1024 → 595, 2048 → 665, 4096 → 678, one block →
 /// about 2 s.
 pub const QUERY_BLOCK: usize = 1024;
+
+/// The gradient of a scalar with respect to a [`PoseLatent`]'s parts, from
+/// [`PoseApplier::latent_gradient`]: `features  #K by D`, `anchors  #K by 3`, `global  D`.
+#[derive(Clone, Debug)]
+pub struct LatentGradient {
+    /// With respect to the features.
+    pub features: Tensor,
+    /// With respect to the anchors (the keypoints, unless the latent sets them apart).
+    pub anchors: Tensor,
+    /// With respect to the global code.
+    pub global: Tensor,
+}
 
 /// One residual block of the head: `h ← h + fc2(ReLU(fc1(ReLU(h)) + proj(a)))`.
 #[derive(Clone, Debug)]
@@ -104,7 +116,82 @@ impl PoseApplier {
         self.decode(latent, queries, true)
     }
 
+    /// The gradient of `⟨h(latent, queries), upstream⟩` with respect to the latent's features,
+    /// anchors and global code (`upstream` shaped like [`PoseApplier::forward`]'s output), by
+    /// recomputing each block of [`QUERY_BLOCK`] queries with its graph and backpropagating it
+    /// alone: the peak memory is one block's graph instead of the whole target's, which on large
+    /// targets is what makes gradients through h affordable (an 84,638-face decode holds
+    /// gigabytes of intermediate tensors until its backward pass). The parameters of h get no
+    /// gradient. With `forward`'s output `O` and a loss `L(O)`, passing `upstream = ∂L/∂O`
+    /// (from `L` of a leaf holding [`PoseApplier::infer`]'s values) gives the latent's part of
+    /// `∂L/∂latent`: the chain rule split at `O`.
+    pub fn latent_gradient(
+        &self,
+        latent: &PoseLatent,
+        queries: &[DVec3],
+        upstream: &Tensor,
+    ) -> Result<LatentGradient> {
+        let expected = match self.variant {
+            Variant::Jacobian => vec![queries.len(), 3, 3],
+            Variant::Vertex => vec![queries.len(), 3],
+        };
+        if upstream.dims() != expected.as_slice() {
+            return Err(NetsError::UpstreamShape {
+                got: upstream.dims().to_vec(),
+                expected,
+            });
+        }
+        let (features, anchors, global) = (
+            Var::from_tensor(&latent.features().detach())?,
+            Var::from_tensor(&latent.anchors().detach())?,
+            Var::from_tensor(&latent.global().detach())?,
+        );
+        let leaf = PoseLatent::new(
+            anchors.as_tensor().clone(),
+            features.as_tensor().clone(),
+            global.as_tensor().clone(),
+            self.config.latent_dim,
+        )?;
+        let mut sum = LatentGradient {
+            features: features.zeros_like()?,
+            anchors: anchors.zeros_like()?,
+            global: global.zeros_like()?,
+        };
+        self.for_each_block(&leaf, queries, |rows, out| {
+            let grads = (out * upstream.narrow(0, rows.start, rows.len())?)?
+                .sum_all()?
+                .backward()?;
+            for (total, var) in [
+                (&mut sum.features, &features),
+                (&mut sum.anchors, &anchors),
+                (&mut sum.global, &global),
+            ] {
+                if let Some(g) = grads.get(var.as_tensor()) {
+                    *total = (&*total + g)?;
+                }
+            }
+            Ok(())
+        })?;
+        Ok(sum)
+    }
+
     fn decode(&self, latent: &PoseLatent, queries: &[DVec3], detach: bool) -> Result<Tensor> {
+        let mut parts = Vec::with_capacity(queries.len().div_ceil(QUERY_BLOCK));
+        self.for_each_block(latent, queries, |_, out| {
+            parts.push(if detach { out.detach() } else { out });
+            Ok(())
+        })?;
+        // `cat` of one block is that block.
+        Ok(Tensor::cat(&parts, 0)?)
+    }
+
+    /// Decodes `queries` block by block, handing each block's rows and output to `each`.
+    fn for_each_block(
+        &self,
+        latent: &PoseLatent,
+        queries: &[DVec3],
+        mut each: impl FnMut(std::ops::Range<usize>, Tensor) -> Result<()>,
+    ) -> Result<()> {
         if latent.features().dim(1)? != self.config.latent_dim {
             return Err(NetsError::LatentShape {
                 keypoints: latent.keypoints().dims().to_vec(),
@@ -131,16 +218,13 @@ impl PoseApplier {
                 )?)
             },
         )?;
-        let parts = (0..queries.len().div_ceil(QUERY_BLOCK))
-            .map(|i| -> Result<Tensor> {
-                let rows = i * QUERY_BLOCK..((i + 1) * QUERY_BLOCK).min(queries.len());
-                let nearest = nearest.rows(rows.clone())?;
-                let out = self.decode_block(latent, &queries[rows], &nearest)?;
-                Ok(if detach { out.detach() } else { out })
-            })
-            .collect::<Result<Vec<_>>>()?;
-        // `cat` of one block is that block.
-        Ok(Tensor::cat(&parts, 0)?)
+        for i in 0..queries.len().div_ceil(QUERY_BLOCK) {
+            let rows = i * QUERY_BLOCK..((i + 1) * QUERY_BLOCK).min(queries.len());
+            let block_nearest = nearest.rows(rows.clone())?;
+            let out = self.decode_block(latent, &queries[rows.clone()], &block_nearest)?;
+            each(rows, out)?;
+        }
+        Ok(())
     }
 
     /// One block of queries and their keypoint neighbourhood.

@@ -49,6 +49,17 @@ pub enum NetsError {
         "the extractor samples its levels at rest (SamplingFrame::Rest) but the tokens carry no rest positions; build them with Tokens::with_rest(the template's token positions)"
     )]
     MissingRest,
+    /// The upstream gradient handed to [`crate::PoseApplier::latent_gradient`] is not shaped
+    /// like the applier's output.
+    #[error(
+        "the upstream gradient has shape {got:?} but the applier's output for these queries is {expected:?}; pass ∂L/∂output of the same queries"
+    )]
+    UpstreamShape {
+        /// Shape of the upstream gradient.
+        got: Vec<usize>,
+        /// Shape of the applier's output.
+        expected: Vec<usize>,
+    },
     /// A pose latent has inconsistent shapes.
     #[error(
         "bad pose latent: keypoints {keypoints:?}, features {features:?}, global {global:?}; expected [K, 3], [K, {dim}] and [{dim}]"

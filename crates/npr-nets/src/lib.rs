@@ -78,7 +78,7 @@ mod variant;
 
 pub mod layers;
 
-pub use applier::{PoseApplier, QUERY_BLOCK};
+pub use applier::{LatentGradient, PoseApplier, QUERY_BLOCK};
 pub use budget::check_fits;
 pub use config::{
     ApplierConfig, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, SamplingFrame,

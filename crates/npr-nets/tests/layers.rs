@@ -722,3 +722,78 @@ fn blocked_decoding_matches_decoding_subsets_and_inference() {
         assert!(max_diff(&alone, &part) < 1e-5, "rows {rows:?}");
     }
 }
+
+/// `latent_gradient` (block by block, one block's graph at a time) is the gradient of
+/// `⟨forward, upstream⟩` through the whole graph, over several blocks, for both variants; a
+/// wrongly shaped upstream is refused.
+#[test]
+fn blocked_latent_gradient_matches_the_whole_graph() {
+    for variant in [Variant::Jacobian, Variant::Vertex] {
+        let (tokens, queries) = tokens_for(variant);
+        let config = NetsConfig {
+            variant,
+            ..NetsConfig::small()
+        }
+        .with_length_scales_of(&queries)
+        .unwrap();
+        let nets = PoseNets::new(config, 21, &Device::Cpu).unwrap();
+        {
+            let vars = nets.varmap().data().lock().unwrap();
+            let out = &vars["applier.out.weight"];
+            out.set(&Tensor::randn(0f32, 0.1, out.dims(), &Device::Cpu).unwrap())
+                .unwrap();
+        }
+        let latent = nets.extractor().extract(&tokens, 0).unwrap().detach();
+        let queries: Vec<DVec3> = (0..npr_nets::QUERY_BLOCK + 700)
+            .map(|i| queries[i % queries.len()] * (1.0 + 1e-3 * (i / queries.len()) as f64))
+            .collect();
+        let h = nets.applier();
+        let upstream = Tensor::randn(
+            0f32,
+            1.0,
+            h.infer(&latent, &queries).unwrap().dims(),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let blocked = h.latent_gradient(&latent, &queries, &upstream).unwrap();
+
+        let (f, a, g) = (
+            Var::from_tensor(latent.features()).unwrap(),
+            Var::from_tensor(latent.anchors()).unwrap(),
+            Var::from_tensor(latent.global()).unwrap(),
+        );
+        let leaf = PoseLatent::new(
+            a.as_tensor().clone(),
+            f.as_tensor().clone(),
+            g.as_tensor().clone(),
+            latent.features().dim(1).unwrap(),
+        )
+        .unwrap();
+        let grads = (h.forward(&leaf, &queries).unwrap() * &upstream)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        for (name, got, var) in [
+            ("features", &blocked.features, &f),
+            ("anchors", &blocked.anchors, &a),
+            ("global", &blocked.global, &g),
+        ] {
+            let want = grads.get(var.as_tensor()).unwrap();
+            let scale = max_abs(want).max(1e-6);
+            assert!(
+                scale > 1e-4,
+                "{variant} {name}: the gradient is not exercised"
+            );
+            assert!(
+                f64::from(max_diff(got, want)) <= 1e-4 * scale,
+                "{variant} {name}: {} against {scale}",
+                max_diff(got, want)
+            );
+        }
+        let wrong = Tensor::zeros((queries.len(), 4), DType::F32, &Device::Cpu).unwrap();
+        let err = h.latent_gradient(&latent, &queries, &wrong).unwrap_err();
+        assert!(matches!(err, NetsError::UpstreamShape { .. }), "{err}");
+    }
+}

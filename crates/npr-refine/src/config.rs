@@ -73,7 +73,11 @@ impl RefinerConfig {
     }
 }
 
-/// The weights of the three terms of Eq. 6 (Appendix A.1: 1, 1 and 5e-2).
+/// The weights of the three terms of Eq. 6. The default is λ_lap = λ_edge = 1 as in the paper
+/// (Appendix A.1) and λ_reg = 5e-4, not the paper's 5e-2 ([`LossWeights::paper`]): our
+/// geometric terms are means over vertices and edges where Eq. 12 sums, which makes the
+/// paper's λ_reg about 5e-2 / #E here, and 5e-4 measured better on both sets it was tried on
+/// (see [`FitOptions`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LossWeights {
     /// λ_lap, of the Laplacian term.
@@ -87,14 +91,22 @@ pub struct LossWeights {
 impl Default for LossWeights {
     fn default() -> Self {
         Self {
-            lap: 1.0,
-            edge: 1.0,
-            reg: 5e-2,
+            reg: 5e-4,
+            ..Self::paper()
         }
     }
 }
 
 impl LossWeights {
+    /// The paper's printed weights: 1, 1 and 5e-2 (Appendix A.1).
+    pub fn paper() -> Self {
+        Self {
+            lap: 1.0,
+            edge: 1.0,
+            reg: 5e-2,
+        }
+    }
+
     /// Checks that every weight is finite and not negative.
     pub fn validate(&self) -> Result<()> {
         for (field, w) in [
@@ -116,21 +128,16 @@ impl LossWeights {
 /// Everything that changes the result of a fit (resuming requires the same values).
 ///
 /// The paper gives none of steps, learning rate or batch; [`FitOptions::for_nets`] chooses
-/// 200 steps of Adam at a constant 1e-4 on 2 latents per step (no weight decay, β = 0.9,
-/// 0.999). Measured with `npr refine` on a trained small body model (an experiment sampling g at
-/// rest; 64 training poses, target body identity 10 of the embedded benchmark, 1229 vertices,
-/// batch 4, 40 steps): at 1e-3 with
-/// the paper's weights the first steps overshoot (regularizer 1.4 after 4 steps, the total 13×
-/// its start) before Adam pulls α back; at 1e-4 the regularizer stays near 1e-3. Without the
-/// regularizer the geometric terms fall 5× in 40 steps at 1e-3 (7.3e-3 → 1.4e-3) while the
-/// latents move by Σ_k ‖·‖² ≈ 1.9e3: Eq. 6's geometric terms are minimized by the unposed
-/// template, and λ_reg is what keeps the pose, so its value (and this sum's normalization) is
-/// the measurement that decides what α does; with λ_reg = 5e-2 α stays close to the identity.
-/// Measured with `cargo xtask eval-body` / `eval-animals` (docs/results.md, "Refinement α"): with
-/// these defaults α changes the body's PMD by under 0.1 % and the elephant's by −0.8 %;
-/// λ_reg = 5e-4 gives −1.3 % on two close body identities (lr 1e-4 or 1e-3 alike); λ_reg = 0
-/// unposes the mesh. The paper's Eq. 12 sums where these terms average, so its λ_reg
-/// corresponds to about 5e-2 / #E here.
+/// 200 steps of Adam at a constant 1e-3 on 2 latents per step (no weight decay, β = 0.9,
+/// 0.999) with [`LossWeights::default`] (λ_reg = 5e-4). Measured (docs/results.md,
+/// "Refinement α"): with the paper's λ_reg = 5e-2 at 1e-4, α changes the body's PMD by under
+/// 0.1 % and the elephant's by −0.8 %; with λ_reg = 5e-4 at 1e-3 the body benchmark's 20
+/// identities improve by 1.6 % (all 20 better) and horse → elephant by 36 % (3.83 → 2.44 ×10⁻³,
+/// inverted faces 5× fewer). λ_reg = 0 unposes the mesh: Eq. 6's geometric terms are minimized
+/// by the unposed template, and λ_reg is what keeps the pose. At 1e-3 with λ_reg = 5e-2 the
+/// first steps overshoot (regularizer 1.4 after 4 steps, the total 13× its start) before Adam
+/// pulls α back; with λ_reg = 5e-4 the regularizer rises to about 2 in the first steps and
+/// settles near 0.15 (the elephant's loss log).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitOptions {
     /// The sizes of α.
@@ -169,7 +176,7 @@ impl FitOptions {
             loss: LossWeights::default(),
             steps: 200,
             batch: 2,
-            lr: 1e-4,
+            lr: 1e-3,
             adam: AdamConfig::default(),
             seed: 0,
         }
@@ -185,7 +192,7 @@ impl FitOptions {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(RefineError::option(
                 "lr",
-                format!("{}: use a positive learning rate such as 1e-4", self.lr),
+                format!("{}: use a positive learning rate such as 1e-3", self.lr),
             ));
         }
         Ok(())
@@ -201,7 +208,7 @@ mod tests {
         let options = FitOptions::for_nets(&NetsConfig::small());
         assert_eq!(
             options.to_string(),
-            "200 steps of batch 2 at lr 1e-4, λ_lap 1 λ_edge 1 λ_reg 0.05"
+            "200 steps of batch 2 at lr 1e-3, λ_lap 1 λ_edge 1 λ_reg 0.0005"
         );
     }
 

@@ -2,7 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use candle_core::Tensor;
+use candle_core::backprop::GradStore;
+use candle_core::{Tensor, Var};
 use npr_fs::{recover_dir, write_dir_atomically};
 use npr_nets::{Adam, PoseLatent, PoseNets};
 use rand::SeedableRng;
@@ -238,6 +239,18 @@ impl Fitter {
     /// The batch mean of every loss term over the latents `indices`, as tensors with their
     /// graph (α's parameters are the only variables in it).
     pub fn loss_terms(&self, indices: &[usize]) -> Result<LossTerms<Tensor>> {
+        self.batch_mean(indices, |original, refined| {
+            let v = self.nets.decode(refined, &self.target)?;
+            self.loss.terms(&v, original, refined)
+        })
+    }
+
+    /// The batch mean of `terms(original, α(original))` over the latents `indices`.
+    fn batch_mean(
+        &self,
+        indices: &[usize],
+        mut terms: impl FnMut(&PoseLatent, &PoseLatent) -> Result<LossTerms<Tensor>>,
+    ) -> Result<LossTerms<Tensor>> {
         let mut sum: Option<LossTerms<Tensor>> = None;
         for &i in indices {
             let original = &self.latents[i];
@@ -245,32 +258,70 @@ impl Fitter {
                 .refinement
                 .refiner()
                 .refine(original, self.nets.extractor())?;
-            let v = self.nets.decode(&refined, &self.target)?;
-            let t = self.loss.terms(&v, original, &refined)?;
+            let t = terms(original, &refined)?;
             sum = Some(match sum {
                 None => t,
-                Some(s) => LossTerms {
-                    lap: (s.lap + t.lap)?,
-                    edge: (s.edge + t.edge)?,
-                    reg: (s.reg + t.reg)?,
-                    total: (s.total + t.total)?,
-                },
+                Some(s) => s.add(&t)?,
             });
         }
-        let s = sum.ok_or(RefineError::NoLatents)?;
-        let n = indices.len() as f64;
-        Ok(LossTerms {
-            lap: (s.lap / n)?,
-            edge: (s.edge / n)?,
-            reg: (s.reg / n)?,
-            total: (s.total / n)?,
-        })
+        sum.ok_or(RefineError::NoLatents)?
+            .scale(1.0 / indices.len() as f64)
+    }
+
+    /// The batch mean of every loss term over the latents `indices` and its gradient with
+    /// respect to α's parameters: [`Fitter::loss_terms`]'s values and, up to float rounding,
+    /// the gradient of its total, without holding h's graph over the whole target. The loss is
+    /// taken on a leaf `O` holding h's output (values from [`npr_nets::PoseApplier::infer`]);
+    /// its gradient `∂L/∂O` is carried back to the refined latent block by block
+    /// ([`npr_nets::PoseApplier::latent_gradient`]) and from there through α in one backward
+    /// pass, beside the regularizer's direct path. An 84,638-face target's graph held gigabytes
+    /// per latent until the backward pass; the blocks hold one block's.
+    pub fn gradients(&self, indices: &[usize]) -> Result<(LossTerms<f32>, GradStore)> {
+        let applier = self.nets.applier();
+        let queries = self.target.queries();
+        let mut decoded = Vec::with_capacity(indices.len());
+        let terms = self.batch_mean(indices, |original, refined| {
+            let out = Var::from_tensor(&applier.infer(&refined.detach(), queries)?)?;
+            let v = self.nets.vertices_of(out.as_tensor(), &self.target)?;
+            let t = self.loss.terms(&v, original, refined)?;
+            decoded.push((refined.clone(), out));
+            Ok(t)
+        })?;
+        let mut grads = terms.total.backward()?;
+        let mut through_h: Option<Tensor> = None;
+        for (refined, out) in &decoded {
+            // Taken out: the optimizer needs only α's gradients.
+            let Some(upstream) = grads.remove(out.as_tensor()) else {
+                continue;
+            };
+            let g = applier.latent_gradient(&refined.detach(), queries, &upstream)?;
+            let part = ((refined.features() * &g.features)?.sum_all()?
+                + (refined.anchors() * &g.anchors)?.sum_all()?)?
+            .add(&(refined.global() * &g.global)?.sum_all()?)?;
+            through_h = Some(match through_h {
+                None => part,
+                Some(s) => (s + part)?,
+            });
+        }
+        if let Some(surrogate) = through_h {
+            let more = surrogate.backward()?;
+            for var in self.refinement.varmap().all_vars() {
+                let t = var.as_tensor();
+                if let Some(g) = more.get(t) {
+                    let total = match grads.get(t) {
+                        Some(direct) => (direct + g)?,
+                        None => g.clone(),
+                    };
+                    grads.insert(t, total);
+                }
+            }
+        }
+        Ok((terms.values()?, grads))
     }
 
     /// One optimizer step; returns its losses (before the update).
     pub fn train_step(&mut self) -> Result<LossTerms<f32>> {
-        let terms = self.loss_terms(&self.batch(self.step))?;
-        let values = terms.values()?;
+        let (values, grads) = self.gradients(&self.batch(self.step))?;
         if !values.total.is_finite() {
             return Err(RefineError::Diverged {
                 step: self.step + 1,
@@ -278,7 +329,7 @@ impl Fitter {
                 lr: self.options.lr,
             });
         }
-        self.adam.step(&terms.total.backward()?, self.options.lr)?;
+        self.adam.step(&grads, self.options.lr)?;
         self.step += 1;
         self.log.push(FitLogLine {
             step: self.step,

@@ -20,9 +20,11 @@
 //!
 //! Choices the paper leaves open (see each item): α has 2 blocks of width D with 4 heads
 //! ([`RefinerConfig::for_nets`]); the Laplacian term is the mean Euclidean norm per vertex and the
-//! edge term the mean over edges ([`RefineLoss`]); 200 steps of Adam at 1e-4, 2 latents a step
-//! ([`FitOptions::for_nets`]); h redoes its keypoint nearest-neighbour query on the refined
-//! keypoints ([`FrozenNets::decode`]).
+//! edge term the mean over edges ([`RefineLoss`]); λ_reg = 5e-4 for these averaged terms
+//! ([`LossWeights`]); 200 steps of Adam at 1e-3, 2 latents a step ([`FitOptions::for_nets`]);
+//! h redoes its keypoint nearest-neighbour query on the refined keypoints
+//! ([`FrozenNets::decode`]). The fit carries h's gradient back block by block
+//! ([`Fitter::gradients`]), so its memory does not grow with the target's size.
 //!
 //! Geometry (the operator, the template) is assembled in f64, the networks and the loss run in
 //! f32.

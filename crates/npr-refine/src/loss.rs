@@ -28,6 +28,26 @@ pub struct LossTerms<T> {
 }
 
 impl LossTerms<Tensor> {
+    /// Term by term sum.
+    pub fn add(&self, other: &Self) -> Result<Self> {
+        Ok(Self {
+            lap: (&self.lap + &other.lap)?,
+            edge: (&self.edge + &other.edge)?,
+            reg: (&self.reg + &other.reg)?,
+            total: (&self.total + &other.total)?,
+        })
+    }
+
+    /// Every term times `factor` (a batch mean: `1 / n`).
+    pub fn scale(&self, factor: f64) -> Result<Self> {
+        Ok(Self {
+            lap: self.lap.affine(factor, 0.0)?,
+            edge: self.edge.affine(factor, 0.0)?,
+            reg: self.reg.affine(factor, 0.0)?,
+            total: self.total.affine(factor, 0.0)?,
+        })
+    }
+
     /// The values (f32, as the loss computes them).
     pub fn values(&self) -> Result<LossTerms<f32>> {
         let v =

@@ -187,10 +187,16 @@ impl FrozenNets {
     /// returns the predicted vertices. h redoes its keypoint nearest-neighbour query on the
     /// latent it is given, so a refined latent is looked up at its refined keypoints.
     pub fn decode(&self, latent: &PoseLatent, target: &RefineTarget) -> Result<Tensor> {
-        let out = self.applier.forward(latent, target.queries())?;
+        self.vertices_of(&self.applier.forward(latent, target.queries())?, target)
+    }
+
+    /// The vertices `V  #V by 3` of h's output `out` on `target` (`J  #F by 3 by 3` solved and
+    /// placed on the template's vertex mean, or the vertex variant's `V` itself), differentiable
+    /// in `out`: the part of [`FrozenNets::decode`] after h.
+    pub fn vertices_of(&self, out: &Tensor, target: &RefineTarget) -> Result<Tensor> {
         match (self.config.variant, target.solver()) {
             (Variant::Jacobian, Some(solver)) => {
-                let v = solver.solve_tensor(&out)?;
+                let v = solver.solve_tensor(out)?;
                 let mean = mean_point(target.mesh().positions());
                 let mean = Tensor::from_vec(
                     mean.to_array().map(|c| c as f32).to_vec(),
@@ -199,7 +205,7 @@ impl FrozenNets {
                 )?;
                 Ok(v.broadcast_add(&mean)?)
             }
-            (Variant::Vertex, None) => Ok(out),
+            (Variant::Vertex, None) => Ok(out.clone()),
             (variant, solver) => Err(RefineError::Target {
                 target: target.name().to_string(),
                 message: format!(

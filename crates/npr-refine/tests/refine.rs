@@ -9,18 +9,21 @@ use npr_refine::{
     Refinement, fit,
 };
 
-use common::{bits, options, parameter_bits, problem, problem_sampled};
+use common::{bits, max_abs, options, parameter_bits, problem, problem_sampled};
 use npr_nets::SamplingFrame;
+
+/// The Jacobian and vertex variants sampling posed, and the Jacobian variant sampling at rest.
+const VARIANTS: [(bool, SamplingFrame); 3] = [
+    (true, SamplingFrame::Posed),
+    (false, SamplingFrame::Posed),
+    (true, SamplingFrame::Rest),
+];
 
 /// At step 0 the refined decode equals the unrefined one bit for bit, for both variants, and
 /// freezing g and h does not change a bit of h's output.
 #[test]
 fn alpha_is_the_identity_at_initialization() {
-    for (jacobian, sampling) in [
-        (true, SamplingFrame::Posed),
-        (false, SamplingFrame::Posed),
-        (true, SamplingFrame::Rest),
-    ] {
+    for (jacobian, sampling) in VARIANTS {
         let p = problem_sampled(jacobian, 2, sampling);
         let frozen = FrozenNets::new(&p.nets).unwrap();
         let alpha = Refinement::new(options(&p, 1).refiner, 11, &Device::Cpu).unwrap();
@@ -91,12 +94,7 @@ fn gradients_reach_alpha_only() {
     // Some entry is neither +0 nor −0.
     let nonzero = |g: &candle_core::Tensor| bits(g).iter().any(|&b| b << 1 != 0);
     for step in 0..2 {
-        let grads = fitter
-            .loss_terms(&[0, 1])
-            .unwrap()
-            .total
-            .backward()
-            .unwrap();
+        let (_, grads) = fitter.gradients(&[0, 1]).unwrap();
         for var in p.nets.varmap().all_vars() {
             assert!(
                 grads.get(var.as_tensor()).is_none(),
@@ -113,6 +111,37 @@ fn gradients_reach_alpha_only() {
             }
         }
         fitter.train_step().unwrap();
+    }
+}
+
+/// The fit's gradients (h's part carried block by block) are those of the whole graph of
+/// `loss_terms`, with the same loss values, for both variants and both sampling frames, at
+/// initialization and after α has moved.
+#[test]
+fn blocked_gradients_match_the_whole_graph() {
+    for (jacobian, sampling) in VARIANTS {
+        let p = problem_sampled(jacobian, 3, sampling);
+        let mut fitter = Fitter::new(&p.nets, &p.latents, &p.target, options(&p, 3), None).unwrap();
+        for step in 0..3 {
+            let whole = fitter.loss_terms(&[0, 2]).unwrap();
+            let want = whole.total.backward().unwrap();
+            let (values, got) = fitter.gradients(&[0, 2]).unwrap();
+            assert_eq!(values, whole.values().unwrap(), "step {step}");
+            let vars = fitter.refinement().varmap().data().lock().unwrap().clone();
+            for (name, var) in &vars {
+                let (w, g) = (
+                    want.get(var.as_tensor()).unwrap(),
+                    got.get(var.as_tensor()).unwrap(),
+                );
+                let scale = max_abs(w).max(1e-12);
+                let diff = max_abs(&(w - g).unwrap());
+                assert!(
+                    diff <= 1e-4 * scale,
+                    "jacobian {jacobian} {sampling:?} step {step} {name}: {diff} against {scale}"
+                );
+            }
+            fitter.train_step().unwrap();
+        }
     }
 }
 

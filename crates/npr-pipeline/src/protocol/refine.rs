@@ -12,7 +12,7 @@ use npr_refine::{FitOptions, RefineError, Refinement};
 use super::ProtocolEvent;
 use crate::{PipelineError, PoseModel, Result, Resume, TargetTemplate};
 
-/// How the protocols fit α (unset fields: [`FitOptions::for_nets`], the paper's loss weights).
+/// How the protocols fit α (unset fields: [`FitOptions::for_nets`]'s).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RefineSettings {
     /// Steps of each target's fit.

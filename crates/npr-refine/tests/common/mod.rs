@@ -154,3 +154,15 @@ pub fn parameter_bits(varmap: &candle_nn::VarMap) -> Vec<(String, Vec<u32>)> {
     all.sort();
     all
 }
+
+/// The largest absolute value of a tensor.
+pub fn max_abs(t: &Tensor) -> f32 {
+    t.abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
