@@ -64,6 +64,8 @@ pub struct EvalRunArgs {
     pub anchor_jitter: f64,
     #[command(flatten)]
     pub refine: crate::refine::RefineArgs,
+    #[command(flatten)]
+    pub device: npr_cli::device::DeviceArg,
 }
 
 impl EvalRunArgs {
@@ -75,6 +77,7 @@ impl EvalRunArgs {
             anchor_jitter: self.anchor_jitter,
             nets: None,
             fresh: self.fresh,
+            device: self.device.device,
         }
     }
 }

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{input_stem, open_template};
@@ -50,10 +49,14 @@ pub struct GenerateArgs {
     /// The meshes' up axis for the picture: y (glTF's convention) or z.
     #[arg(long, default_value = "y")]
     up: String,
+    /// Where the networks run.
+    #[command(flatten)]
+    device: crate::device::DeviceArg,
 }
 
 /// Samples the poses once and writes them on every target.
 pub fn run(args: &GenerateArgs) -> Result<()> {
+    let device = args.device.open()?;
     let sampler = match args.sampler.as_str() {
         "ddpm" => Sampler::Ddpm,
         "ddim" => Sampler::Ddim { steps: args.steps },
@@ -68,17 +71,15 @@ pub fn run(args: &GenerateArgs) -> Result<()> {
         bail!("--count must be at least 1");
     }
     let model_dir = model_folder(&args.model)?;
-    let model = PoseModel::load(&model_dir, &Device::Cpu)
+    let model = PoseModel::load(&model_dir, &device)
         .with_context(|| format!("loading the model in {}", model_dir.display()))?;
-    let diffusion = model
-        .load_diffusion(&model_dir, &Device::Cpu)
-        .with_context(|| {
-            format!(
-                "loading the diffusion model of {}; train it with `npr train-diffusion --model {}`",
-                model_dir.display(),
-                args.model.display()
-            )
-        })?;
+    let diffusion = model.load_diffusion(&model_dir, &device).with_context(|| {
+        format!(
+            "loading the diffusion model of {}; train it with `npr train-diffusion --model {}`",
+            model_dir.display(),
+            args.model.display()
+        )
+    })?;
     let options = SampleOptions {
         sampler,
         seed: args.seed,

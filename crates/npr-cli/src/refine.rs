@@ -4,7 +4,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{PoseFileOptions, open_poses, open_template};
@@ -50,12 +49,16 @@ pub struct RefineArgs {
     /// Steps between checkpoints of the fit (default: 25); a killed fit resumes from the last.
     #[arg(long)]
     checkpoint_every: Option<u64>,
+    /// Where the networks run.
+    #[command(flatten)]
+    device: crate::device::DeviceArg,
 }
 
 /// Fits and stores α for every target.
 pub fn run(args: &RefineArgs) -> Result<()> {
+    let device = args.device.open()?;
     let model_dir = model_folder(&args.model)?;
-    let model = PoseModel::load(&model_dir, &Device::Cpu)
+    let model = PoseModel::load(&model_dir, &device)
         .with_context(|| format!("loading the model in {}", model_dir.display()))?;
     let poses = open_poses(&args.poses, &PoseFileOptions::default())
         .with_context(|| format!("reading the training poses {}", args.poses.display()))?;

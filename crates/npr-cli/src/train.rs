@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{EvalPoses, PoseFileOptions, TransferSet, open_poses};
@@ -86,6 +85,9 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Where the networks run.
+    #[command(flatten)]
+    pub device: crate::device::DeviceArg,
 }
 
 /// The network configuration named by `--config`, `--variant` and `--sampling`.
@@ -148,6 +150,7 @@ pub fn train_data(args: &TrainArgs) -> Result<TransferSet> {
 /// Runs the training described by `args`, into `args.out` or else
 /// `default_root/<set>-<variant>`; returns the output folder.
 pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> {
+    let device = args.device.open()?;
     let start = Instant::now();
     let data = train_data(args)?;
     let options = TrainOptions {
@@ -179,7 +182,7 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
         options.seed,
         out.display()
     );
-    let mut trainer = Trainer::new(&data, options, &out, args.fresh, &Device::Cpu)?;
+    let mut trainer = Trainer::new(&data, options, &out, args.fresh, &device)?;
     if trainer.resumed_from() > 0 {
         println!("resuming from step {}", trainer.resumed_from());
     }

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use candle_core::Device;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{PoseFileOptions, open_poses};
@@ -49,12 +48,16 @@ pub struct TrainDiffusionArgs {
     /// Steps between checkpoints (default: 100); a killed run resumes from the last.
     #[arg(long)]
     checkpoint_every: Option<u64>,
+    /// Where the networks run.
+    #[command(flatten)]
+    device: crate::device::DeviceArg,
 }
 
 /// Trains and stores the diffusion model.
 pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
+    let device = args.device.open()?;
     let model_dir = model_folder(&args.model)?;
-    let model = PoseModel::load(&model_dir, &Device::Cpu)
+    let model = PoseModel::load(&model_dir, &device)
         .with_context(|| format!("loading the model in {}", model_dir.display()))?;
     let poses = match &args.poses {
         Some(path) => open_poses(path, &PoseFileOptions::default())

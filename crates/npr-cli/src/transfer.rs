@@ -4,7 +4,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use candle_core::Device;
 use clap::Args;
 use npr_data::{InputKind, PoseFileOptions, input_stem, list_obj_files, open_poses, open_template};
 use npr_geom::TriMesh;
@@ -55,6 +54,9 @@ pub struct TransferArgs {
     /// (fit it first with `npr refine`); an α fitted on another mesh is refused.
     #[arg(long)]
     refine: bool,
+    /// Where the networks run.
+    #[command(flatten)]
+    device: crate::device::DeviceArg,
 }
 
 /// Poses to transfer together.
@@ -66,6 +68,7 @@ struct Sequence {
 
 /// Transfers every source sequence to every target.
 pub fn run(args: &TransferArgs) -> Result<()> {
+    let device = args.device.open()?;
     if !(args.fps.is_finite() && args.fps > 0.0) {
         bail!(
             "--fps {} must be a positive number of frames per second",
@@ -81,7 +84,7 @@ pub fn run(args: &TransferArgs) -> Result<()> {
         other => bail!("--up {other}: use y or z"),
     };
     let model_dir = model_folder(&args.model)?;
-    let model = PoseModel::load(&model_dir, &Device::Cpu)
+    let model = PoseModel::load(&model_dir, &device)
         .with_context(|| format!("loading the model in {}", model_dir.display()))?;
     println!(
         "model {} ({} variant, source {}: {} vertices)",
@@ -114,7 +117,7 @@ pub fn run(args: &TransferArgs) -> Result<()> {
             t.elapsed().as_secs_f64()
         );
         let refinement = if args.refine {
-            let r = PoseModel::load_refinement(&model_dir, &target, &Device::Cpu)
+            let r = PoseModel::load_refinement(&model_dir, &target, &device)
                 .with_context(|| format!("loading the refinement of {}", path.display()))?;
             Some(r.with_context(|| {
                 format!(

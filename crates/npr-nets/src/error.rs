@@ -49,6 +49,19 @@ pub enum NetsError {
         "the extractor samples its levels at rest (SamplingFrame::Rest) but the tokens carry no rest positions; build them with Tokens::with_rest(the template's token positions)"
     )]
     MissingRest,
+    /// A device name that is none of `cpu`, `cuda`, `cuda:N`.
+    #[error(
+        "unknown device `{0}`: expected `cpu`, `cuda` or `cuda:N` (N the GPU's ordinal, 0 first)"
+    )]
+    UnknownDevice(String),
+    /// A CUDA device was asked of a build without CUDA support.
+    #[error(
+        "device cuda:{ordinal} asked for, but this build has no CUDA support; use --device cpu, or build with `--features cuda` on a machine with the CUDA toolkit (docs/cuda.md)"
+    )]
+    NoCuda {
+        /// The GPU ordinal asked for.
+        ordinal: usize,
+    },
     /// The upstream gradient handed to [`crate::PoseApplier::latent_gradient`] is not shaped
     /// like the applier's output.
     #[error(

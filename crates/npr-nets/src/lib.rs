@@ -65,6 +65,7 @@
 mod applier;
 mod budget;
 mod config;
+mod device;
 mod error;
 mod extractor;
 mod init;
@@ -84,6 +85,7 @@ pub use config::{
     ApplierConfig, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, SamplingFrame,
     TransitionKind,
 };
+pub use device::DeviceChoice;
 pub use error::{NetsError, Result, TensorMismatch};
 pub use extractor::{ExtractorPlan, PoseExtractor};
 pub use init::SeededInit;

@@ -87,6 +87,14 @@ impl PoseNets {
         &self.varmap
     }
 
+    /// The device the parameters live on.
+    pub fn device(&self) -> Device {
+        self.varmap
+            .all_vars()
+            .first()
+            .map_or(Device::Cpu, |v| v.device().clone())
+    }
+
     /// The JSON configuration file of a checkpoint at `weights`: the same path with extension
     /// `.json`.
     pub fn config_path(weights: &Path) -> PathBuf {

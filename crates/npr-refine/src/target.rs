@@ -2,7 +2,7 @@
 
 use std::collections::HashMap;
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Tensor};
 use candle_nn::VarBuilder;
 use npr_geom::{DVec3, TriMesh};
 use npr_nets::{NetsConfig, PoseApplier, PoseExtractor, PoseLatent, PoseNets, Variant};
@@ -152,11 +152,7 @@ impl FrozenNets {
             .iter()
             .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
             .collect();
-        let device = nets
-            .varmap()
-            .all_vars()
-            .first()
-            .map_or(Device::Cpu, |v| v.device().clone());
+        let device = nets.device();
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
         Ok(Self {
             config,

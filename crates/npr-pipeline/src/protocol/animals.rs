@@ -263,7 +263,7 @@ impl AnimalReport {
             ] {
                 let _ = writeln!(
                     s,
-                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({:.1}) |",
+                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({}, {:.1} per pose) |",
                     self.name,
                     tr.count,
                     tr.pmd * 1e3,
@@ -271,6 +271,7 @@ impl AnimalReport {
                     tr.mean_distance * 1e2,
                     tr.max_distance * 1e2,
                     flips.total.inverted_fraction() * 100.0,
+                    flips.total.inverted,
                     flips.total.inverted as f64 / tr.count as f64
                 );
             }
@@ -348,7 +349,7 @@ impl AnimalReport {
 /// The animal table of `reports`: a header, each pair's rows, then the α fit lines.
 pub fn animal_table(reports: &[AnimalReport]) -> String {
     let mut s = String::from(
-        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (per pose) |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) |\n| --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in reports {
         s.push_str(&r.table_rows());

@@ -24,7 +24,7 @@ mod images;
 mod refine;
 
 use npr_geom::TriMesh;
-use npr_nets::{NetsConfig, SamplingFrame};
+use npr_nets::{DeviceChoice, NetsConfig, SamplingFrame};
 
 pub use animals::{
     AnimalOutcome, AnimalPair, AnimalProtocol, AnimalReport, animal_protocol, animal_table,
@@ -44,7 +44,6 @@ pub use refine::{RefineSettings, fit_or_reuse};
 
 use std::path::Path;
 
-use candle_core::Device;
 use npr_data::TransferSet;
 
 use crate::{
@@ -111,6 +110,8 @@ pub struct Training {
     /// Retrain and refit from scratch instead of resuming or reusing what the output folder
     /// holds.
     pub fresh: bool,
+    /// Where the networks train and run.
+    pub device: DeviceChoice,
 }
 
 impl Default for Training {
@@ -121,6 +122,7 @@ impl Default for Training {
             anchor_jitter: 0.0,
             nets: None,
             fresh: false,
+            device: DeviceChoice::Cpu,
         }
     }
 }
@@ -154,13 +156,14 @@ fn train(
     on_event: &mut dyn FnMut(ProtocolEvent<'_>),
 ) -> Result<(TrainSummary, PoseModel)> {
     let steps = options.steps;
-    let mut trainer = Trainer::new(data, options, dir, training.fresh, &Device::Cpu)?;
+    let device = training.device.open()?;
+    let mut trainer = Trainer::new(data, options, dir, training.fresh, &device)?;
     on_event(ProtocolEvent::TrainingStarted {
         step: trainer.step(),
         steps,
     });
     let summary = trainer.run(&run, |event| on_event(ProtocolEvent::Training(event)))?;
     on_event(ProtocolEvent::Finished);
-    let model = PoseModel::load(&summary.model_dir, &Device::Cpu)?;
+    let model = PoseModel::load(&summary.model_dir, &device)?;
     Ok((summary, model))
 }

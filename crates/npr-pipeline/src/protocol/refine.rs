@@ -4,7 +4,6 @@
 use std::path::Path;
 use std::time::Instant;
 
-use candle_core::Device;
 use npr_geom::TriMesh;
 use npr_nets::NetsConfig;
 use npr_refine::{FitOptions, RefineError, Refinement};
@@ -54,7 +53,7 @@ pub fn fit_or_reuse(
     on_event: &mut dyn FnMut(ProtocolEvent<'_>),
 ) -> Result<(Refinement, Option<f64>)> {
     if !fresh
-        && let Some(stored) = PoseModel::load_refinement(model_dir, target, &Device::Cpu)?
+        && let Some(stored) = PoseModel::load_refinement(model_dir, target, &model.nets().device())?
         && PoseModel::refinement_options(model_dir, target.name())? == options
     {
         return Ok((stored, None));
