@@ -63,7 +63,7 @@ impl PoseModel {
     pub fn training_latents(&self, model_dir: &Path, poses: &[TriMesh]) -> Result<Vec<PoseLatent>> {
         let dir = Self::diffusion_dir(model_dir);
         let fingerprint = poses_fingerprint(poses);
-        let device = self.nets().varmap().all_vars()[0].device().clone();
+        let device = self.nets().device();
         if let Some(cached) = read_latents(&dir, &fingerprint, &device)? {
             return Ok(cached);
         }
