@@ -1,11 +1,15 @@
 //! One fit step of α (refine, decode with the frozen h and the Poisson solve, loss, backward,
-//! Adam) on the synthetic torus problem of the tests, Jacobian variant.
+//! Adam) on the synthetic torus problem of the tests, Jacobian variant; and the two gradient
+//! paths of a step (`GradientPath`) at the small configuration's real widths on targets of the
+//! lion's and the elephant's size.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_refine::{FitOptions, Fitter};
+use npr_geom::primitives::torus;
+use npr_nets::NetsConfig;
+use npr_refine::{FitOptions, Fitter, GradientPath};
 
 fn fit_step(c: &mut Criterion) {
     let p = common::problem(true, 4);
@@ -19,5 +23,35 @@ fn fit_step(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, fit_step);
+fn gradient_paths(c: &mut Criterion) {
+    // A lion-sized and an elephant-sized target (14,400 and 85,200 faces).
+    for (rings, sides) in [(120, 60), (300, 142)] {
+        let p = common::problem_of(
+            NetsConfig::small(),
+            2,
+            torus(rings, sides, 0.3, 0.14, 0.05, 2).unwrap(),
+        );
+        let fitter = Fitter::new(
+            &p.nets,
+            &p.latents,
+            &p.target,
+            common::options(&p, u64::MAX),
+            None,
+        )
+        .unwrap();
+        let mut group = c.benchmark_group(format!(
+            "gradients (small config, torus {} faces, batch 2)",
+            2 * rings * sides
+        ));
+        group.sample_size(10);
+        for path in [GradientPath::WholeGraph, GradientPath::Blocked] {
+            group.bench_function(format!("{path:?}"), |b| {
+                b.iter(|| fitter.gradients_along(&[0, 1], path).unwrap())
+            });
+        }
+        group.finish();
+    }
+}
+
+criterion_group!(benches, fit_step, gradient_paths);
 criterion_main!(benches);

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use candle_core::backprop::GradStore;
 use candle_core::{Tensor, Var};
 use npr_fs::{recover_dir, write_dir_atomically};
-use npr_nets::{Adam, PoseLatent, PoseNets};
+use npr_nets::{Adam, ApplierConfig, PoseLatent, PoseNets};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -53,6 +53,48 @@ pub struct FitProgress {
     pub steps: u64,
     /// This step's losses.
     pub terms: LossTerms<f32>,
+}
+
+/// How [`Fitter::gradients`] carries one latent's loss gradient back through h.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradientPath {
+    /// Decode with h's whole graph kept, one backward pass: the fastest (a quarter less time
+    /// per step than [`GradientPath::Blocked`] in the bench), while one latent's graph fits in
+    /// memory ([`GradientPath::graph_bytes`]).
+    WholeGraph,
+    /// One extra forward pass of h (`infer`, for the loss's values), then h's gradient
+    /// recomputed block by block: the memory of one block's graph whatever the target.
+    Blocked,
+}
+
+impl GradientPath {
+    /// The largest estimated graph ([`GradientPath::graph_bytes`]) for which a latent's decode
+    /// keeps h's whole graph.
+    pub const WHOLE_GRAPH_BYTES: usize = 4 << 30;
+
+    /// An estimate of the memory that decoding `queries` query points (faces, or vertices for
+    /// the vertex variant) with h's graph and its backward pass takes: 40 bytes per query and
+    /// unit of width in the cross-attention's `k` neighbours and the head's blocks
+    /// (`k · width + head_blocks · head_width`). Calibrated on the small configuration (7 · 64 +
+    /// 3 · 64 = 640 units, 25.6 kB per query), whose gradient bench at 85,200 faces (2.2 GB by
+    /// this estimate) peaks at 2.4 GB for the whole process.
+    pub fn graph_bytes(queries: usize, applier: &ApplierConfig) -> usize {
+        let units = applier.k * applier.width + applier.head_blocks * applier.head_width;
+        queries.saturating_mul(units).saturating_mul(40)
+    }
+
+    /// The path for a target of `queries` query points decoded by an applier of `applier`'s
+    /// sizes: [`GradientPath::WholeGraph`] while [`GradientPath::graph_bytes`] is at most
+    /// [`GradientPath::WHOLE_GRAPH_BYTES`] (the elephant's 84,638 faces at the small
+    /// configuration: 2.2 GB), else [`GradientPath::Blocked`] (the elephant at the paper's
+    /// sizes: 6.9 GB).
+    pub fn for_target(queries: usize, applier: &ApplierConfig) -> Self {
+        if Self::graph_bytes(queries, applier) <= Self::WHOLE_GRAPH_BYTES {
+            Self::WholeGraph
+        } else {
+            Self::Blocked
+        }
+    }
 }
 
 /// The result of a fit.
@@ -254,11 +296,7 @@ impl Fitter {
         let mut sum: Option<LossTerms<Tensor>> = None;
         for &i in indices {
             let original = &self.latents[i];
-            let refined = self
-                .refinement
-                .refiner()
-                .refine(original, self.nets.extractor())?;
-            let t = terms(original, &refined)?;
+            let t = terms(original, &self.refined(original)?)?;
             sum = Some(match sum {
                 None => t,
                 Some(s) => s.add(&t)?,
@@ -268,55 +306,98 @@ impl Fitter {
             .scale(1.0 / indices.len() as f64)
     }
 
+    /// `α(original)`, with its graph.
+    fn refined(&self, original: &PoseLatent) -> Result<PoseLatent> {
+        self.refinement
+            .refiner()
+            .refine(original, self.nets.extractor())
+    }
+
     /// The batch mean of every loss term over the latents `indices` and its gradient with
-    /// respect to α's parameters: [`Fitter::loss_terms`]'s values and, up to float rounding,
-    /// the gradient of its total, without holding h's graph over the whole target. The loss is
-    /// taken on a leaf `O` holding h's output (values from [`npr_nets::PoseApplier::infer`]);
-    /// its gradient `∂L/∂O` is carried back to the refined latent block by block
-    /// ([`npr_nets::PoseApplier::latent_gradient`]) and from there through α in one backward
-    /// pass, beside the regularizer's direct path. An 84,638-face target's graph held gigabytes
-    /// per latent until the backward pass; the blocks hold one block's.
+    /// respect to α's parameters (the only entries of the store): [`Fitter::loss_terms`]'s
+    /// values and, up to float rounding, the gradient of its total. One latent at a time, each
+    /// along the path [`GradientPath::for_target`] picks for the target and h's sizes, so the
+    /// memory held is one latent's.
     pub fn gradients(&self, indices: &[usize]) -> Result<(LossTerms<f32>, GradStore)> {
-        let applier = self.nets.applier();
-        let queries = self.target.queries();
-        let mut decoded = Vec::with_capacity(indices.len());
-        let terms = self.batch_mean(indices, |original, refined| {
-            let out = Var::from_tensor(&applier.infer(&refined.detach(), queries)?)?;
-            let v = self.nets.vertices_of(out.as_tensor(), &self.target)?;
-            let t = self.loss.terms(&v, original, refined)?;
-            decoded.push((refined.clone(), out));
-            Ok(t)
-        })?;
-        let mut grads = terms.total.backward()?;
-        let mut through_h: Option<Tensor> = None;
-        for (refined, out) in &decoded {
-            // Taken out: the optimizer needs only α's gradients.
-            let Some(upstream) = grads.remove(out.as_tensor()) else {
-                continue;
-            };
-            let g = applier.latent_gradient(&refined.detach(), queries, &upstream)?;
-            let part = ((refined.features() * &g.features)?.sum_all()?
-                + (refined.anchors() * &g.anchors)?.sum_all()?)?
-            .add(&(refined.global() * &g.global)?.sum_all()?)?;
-            through_h = Some(match through_h {
-                None => part,
-                Some(s) => (s + part)?,
+        let path =
+            GradientPath::for_target(self.target.queries().len(), &self.nets.config().applier);
+        self.gradients_along(indices, path)
+    }
+
+    /// [`Fitter::gradients`] along a given path (both give the same values and, up to float
+    /// rounding, the same gradients; they differ in time and memory).
+    pub fn gradients_along(
+        &self,
+        indices: &[usize],
+        path: GradientPath,
+    ) -> Result<(LossTerms<f32>, GradStore)> {
+        let share = 1.0 / indices.len() as f64;
+        let mut sum: Option<LossTerms<Tensor>> = None;
+        let mut grads = GradStore::default();
+        for &i in indices {
+            let (t, part) = self.latent_gradients(&self.latents[i], share, path)?;
+            self.add_alpha_gradients(&mut grads, &part)?;
+            sum = Some(match sum {
+                None => t,
+                Some(s) => s.add(&t)?,
             });
         }
-        if let Some(surrogate) = through_h {
-            let more = surrogate.backward()?;
-            for var in self.refinement.varmap().all_vars() {
-                let t = var.as_tensor();
-                if let Some(g) = more.get(t) {
-                    let total = match grads.get(t) {
-                        Some(direct) => (direct + g)?,
-                        None => g.clone(),
-                    };
-                    grads.insert(t, total);
+        // Summed, then scaled: the same operations, so the same values, as `loss_terms`.
+        let values = sum.ok_or(RefineError::NoLatents)?.scale(share)?.values()?;
+        Ok((values, grads))
+    }
+
+    /// One latent's loss terms (detached) and the gradients of `share` × its total.
+    fn latent_gradients(
+        &self,
+        original: &PoseLatent,
+        share: f64,
+        path: GradientPath,
+    ) -> Result<(LossTerms<Tensor>, GradStore)> {
+        let refined = self.refined(original)?;
+        match path {
+            GradientPath::WholeGraph => {
+                let v = self.nets.decode(&refined, &self.target)?;
+                let t = self.loss.terms(&v, original, &refined)?;
+                let grads = t.total.affine(share, 0.0)?.backward()?;
+                Ok((t.detach(), grads))
+            }
+            GradientPath::Blocked => {
+                // The loss on a leaf `O` holding h's output, its gradient `∂L/∂O` carried back
+                // to the refined latent block by block, and from there through α beside the
+                // regularizer's direct path. `latent_gradient` right after `infer`, so the
+                // applier's one-entry memo of the keypoint neighbourhood serves both.
+                let applier = self.nets.applier();
+                let queries = self.target.queries();
+                let out = Var::from_tensor(&applier.infer(&refined.detach(), queries)?)?;
+                let v = self.nets.vertices_of(out.as_tensor(), &self.target)?;
+                let t = self.loss.terms(&v, original, &refined)?;
+                let mut grads = t.total.affine(share, 0.0)?.backward()?;
+                if let Some(upstream) = grads.remove(out.as_tensor()) {
+                    let g = applier.latent_gradient(&refined, queries, &upstream)?;
+                    let surrogate = ((refined.features() * &g.features)?.sum_all()?
+                        + (refined.anchors() * &g.anchors)?.sum_all()?)?
+                    .add(&(refined.global() * &g.global)?.sum_all()?)?;
+                    self.add_alpha_gradients(&mut grads, &surrogate.backward()?)?;
                 }
+                Ok((t.detach(), grads))
             }
         }
-        Ok((terms.values()?, grads))
+    }
+
+    /// Adds `more`'s gradients of α's parameters into `into`.
+    fn add_alpha_gradients(&self, into: &mut GradStore, more: &GradStore) -> Result<()> {
+        for var in self.refinement.varmap().all_vars() {
+            let t = var.as_tensor();
+            if let Some(g) = more.get(t) {
+                let total = match into.get(t) {
+                    Some(have) => (have + g)?,
+                    None => g.clone(),
+                };
+                into.insert(t, total);
+            }
+        }
+        Ok(())
     }
 
     /// One optimizer step; returns its losses (before the update).
@@ -485,4 +566,46 @@ fn check_resume(
         return Err(mismatch("latents", state.latents.clone(), latents.into()));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use npr_nets::NetsConfig;
+
+    use super::GradientPath;
+
+    #[test]
+    fn the_whole_graph_is_kept_while_it_fits_the_budget() {
+        let (small, paper) = (NetsConfig::small().applier, NetsConfig::default().applier);
+        // The body (2,466 faces) and the elephant (84,638) at the small sizes keep it; the
+        // elephant at the paper's sizes does not.
+        for faces in [2_466, 84_638] {
+            assert_eq!(
+                GradientPath::for_target(faces, &small),
+                GradientPath::WholeGraph
+            );
+        }
+        assert_eq!(
+            GradientPath::for_target(14_000, &paper),
+            GradientPath::WholeGraph
+        );
+        assert_eq!(
+            GradientPath::for_target(84_638, &paper),
+            GradientPath::Blocked
+        );
+        assert_eq!(
+            GradientPath::for_target(usize::MAX, &small),
+            GradientPath::Blocked
+        );
+        let per_query = GradientPath::graph_bytes(1, &small);
+        let most = GradientPath::WHOLE_GRAPH_BYTES / per_query;
+        assert_eq!(
+            GradientPath::for_target(most, &small),
+            GradientPath::WholeGraph
+        );
+        assert_eq!(
+            GradientPath::for_target(most + 1, &small),
+            GradientPath::Blocked
+        );
+    }
 }

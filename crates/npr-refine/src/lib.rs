@@ -23,8 +23,8 @@
 //! edge term the mean over edges ([`RefineLoss`]); λ_reg = 5e-4 for these averaged terms
 //! ([`LossWeights`]); 200 steps of Adam at 1e-3, 2 latents a step ([`FitOptions::for_nets`]);
 //! h redoes its keypoint nearest-neighbour query on the refined keypoints
-//! ([`FrozenNets::decode`]). The fit carries h's gradient back block by block
-//! ([`Fitter::gradients`]), so its memory does not grow with the target's size.
+//! ([`FrozenNets::decode`]). On large targets the fit carries h's gradient back block by block
+//! ([`GradientPath`]), so its memory stays bounded whatever the target's size.
 //!
 //! Geometry (the operator, the template) is assembled in f64, the networks and the loss run in
 //! f32.
@@ -73,7 +73,9 @@ mod target;
 
 pub use config::{FitOptions, LossWeights, RefinerConfig};
 pub use error::{RefineError, Result};
-pub use fit::{Checkpoints, FIT_STATE_FORMAT, FitLogLine, FitProgress, Fitted, Fitter, fit};
+pub use fit::{
+    Checkpoints, FIT_STATE_FORMAT, FitLogLine, FitProgress, Fitted, Fitter, GradientPath, fit,
+};
 pub use laplacian::LaplacianOp;
 pub use loss::{LossTerms, RefineLoss};
 pub use refiner::{FittedOn, REFINEMENT_FILE, REFINEMENT_FORMAT, Refinement, Refiner};

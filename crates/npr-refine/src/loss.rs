@@ -38,6 +38,16 @@ impl LossTerms<Tensor> {
         })
     }
 
+    /// The same values without their graph (which can hold a whole decode).
+    pub fn detach(&self) -> Self {
+        Self {
+            lap: self.lap.detach(),
+            edge: self.edge.detach(),
+            reg: self.reg.detach(),
+            total: self.total.detach(),
+        }
+    }
+
     /// Every term times `factor` (a batch mean: `1 / n`).
     pub fn scale(&self, factor: f64) -> Result<Self> {
         Ok(Self {

@@ -5,8 +5,8 @@ mod common;
 
 use candle_core::Device;
 use npr_refine::{
-    Checkpoints, FitOptions, Fitter, FrozenNets, LossWeights, RefineError, RefineTarget,
-    Refinement, fit,
+    Checkpoints, FitOptions, Fitter, FrozenNets, GradientPath, LossWeights, RefineError,
+    RefineTarget, Refinement, fit,
 };
 
 use common::{bits, max_abs, options, parameter_bits, problem, problem_sampled};
@@ -86,59 +86,67 @@ fn fitting_leaves_g_and_h_unchanged() {
 
 /// The loss's gradient store holds a gradient for every parameter of α (non-zero for the
 /// zero-initialized output layer at step 0, and for the layers before it after one step) and
-/// none for any parameter of g or h.
+/// none for any parameter of g or h, along both gradient paths.
 #[test]
 fn gradients_reach_alpha_only() {
     let p = problem(true, 2);
-    let mut fitter = Fitter::new(&p.nets, &p.latents, &p.target, options(&p, 2), None).unwrap();
     // Some entry is neither +0 nor −0.
     let nonzero = |g: &candle_core::Tensor| bits(g).iter().any(|&b| b << 1 != 0);
-    for step in 0..2 {
-        let (_, grads) = fitter.gradients(&[0, 1]).unwrap();
-        for var in p.nets.varmap().all_vars() {
-            assert!(
-                grads.get(var.as_tensor()).is_none(),
-                "g or h got a gradient"
-            );
-        }
-        let vars = fitter.refinement().varmap().data().lock().unwrap().clone();
-        for (name, var) in &vars {
-            let g = grads
-                .get(var.as_tensor())
-                .unwrap_or_else(|| panic!("no gradient for {name}"));
-            if name.starts_with("out.") || (step == 1 && name == "embed.weight") {
-                assert!(nonzero(g), "zero gradient for {name} at step {step}");
+    for path in [GradientPath::WholeGraph, GradientPath::Blocked] {
+        let mut fitter = Fitter::new(&p.nets, &p.latents, &p.target, options(&p, 2), None).unwrap();
+        for step in 0..2 {
+            let (_, grads) = fitter.gradients_along(&[0, 1], path).unwrap();
+            for var in p.nets.varmap().all_vars() {
+                assert!(
+                    grads.get(var.as_tensor()).is_none(),
+                    "{path:?}: g or h got a gradient"
+                );
             }
+            let vars = fitter.refinement().varmap().data().lock().unwrap().clone();
+            for (name, var) in &vars {
+                let g = grads
+                    .get(var.as_tensor())
+                    .unwrap_or_else(|| panic!("{path:?}: no gradient for {name}"));
+                if name.starts_with("out.") || (step == 1 && name == "embed.weight") {
+                    assert!(
+                        nonzero(g),
+                        "{path:?}: zero gradient for {name} at step {step}"
+                    );
+                }
+            }
+            fitter.train_step().unwrap();
         }
-        fitter.train_step().unwrap();
     }
 }
 
-/// The fit's gradients (h's part carried block by block) are those of the whole graph of
-/// `loss_terms`, with the same loss values, for both variants and both sampling frames, at
-/// initialization and after α has moved.
+/// Both gradient paths (latent by latent; h's part kept whole or carried back block by block)
+/// give the values of `loss_terms` exactly and the gradient of its whole graph to rounding,
+/// for both variants and both sampling frames, at initialization and after α has moved.
 #[test]
-fn blocked_gradients_match_the_whole_graph() {
+fn gradient_paths_match_the_whole_graph() {
     for (jacobian, sampling) in VARIANTS {
         let p = problem_sampled(jacobian, 3, sampling);
         let mut fitter = Fitter::new(&p.nets, &p.latents, &p.target, options(&p, 3), None).unwrap();
         for step in 0..3 {
             let whole = fitter.loss_terms(&[0, 2]).unwrap();
             let want = whole.total.backward().unwrap();
-            let (values, got) = fitter.gradients(&[0, 2]).unwrap();
-            assert_eq!(values, whole.values().unwrap(), "step {step}");
-            let vars = fitter.refinement().varmap().data().lock().unwrap().clone();
-            for (name, var) in &vars {
-                let (w, g) = (
-                    want.get(var.as_tensor()).unwrap(),
-                    got.get(var.as_tensor()).unwrap(),
-                );
-                let scale = max_abs(w).max(1e-12);
-                let diff = max_abs(&(w - g).unwrap());
-                assert!(
-                    diff <= 1e-4 * scale,
-                    "jacobian {jacobian} {sampling:?} step {step} {name}: {diff} against {scale}"
-                );
+            for path in [GradientPath::WholeGraph, GradientPath::Blocked] {
+                let (values, got) = fitter.gradients_along(&[0, 2], path).unwrap();
+                assert_eq!(values, whole.values().unwrap(), "{path:?} step {step}");
+                let vars = fitter.refinement().varmap().data().lock().unwrap().clone();
+                for (name, var) in &vars {
+                    let (w, g) = (
+                        want.get(var.as_tensor()).unwrap(),
+                        got.get(var.as_tensor()).unwrap(),
+                    );
+                    let scale = max_abs(w).max(1e-12);
+                    let diff = max_abs(&(w - g).unwrap());
+                    assert!(
+                        diff <= 1e-4 * scale,
+                        "{path:?} jacobian {jacobian} {sampling:?} step {step} {name}: \
+                         {diff} against {scale}"
+                    );
+                }
             }
             fitter.train_step().unwrap();
         }

@@ -79,14 +79,22 @@ pub fn problem(jacobian: bool, poses: usize) -> Problem {
 
 /// [`problem`] with g sampling its keypoints in `sampling`'s frame.
 pub fn problem_sampled(jacobian: bool, poses: usize, sampling: SamplingFrame) -> Problem {
+    let mut config = config(jacobian);
+    config.extractor.sampling = sampling;
+    problem_of(config, poses, target_mesh())
+}
+
+/// [`problem`] with networks of `config` (its variant decides tokens and target) and
+/// `target` as the target template.
+pub fn problem_of(config: NetsConfig, poses: usize, target: TriMesh) -> Problem {
+    let jacobian = config.variant == npr_nets::Variant::Jacobian;
     let source = source();
     let rest = if jacobian {
         face_centroids(&source)
     } else {
         source.positions().to_vec()
     };
-    let mut config = config(jacobian).with_length_scales_of(&rest).unwrap();
-    config.extractor.sampling = sampling;
+    let config = config.with_length_scales_of(&rest).unwrap();
     let nets = PoseNets::new(config, 3, &Device::Cpu).unwrap();
     for (name, var) in nets.varmap().data().lock().unwrap().iter() {
         if name.starts_with("applier.out.") {
@@ -112,9 +120,9 @@ pub fn problem_sampled(jacobian: bool, poses: usize, sampling: SamplingFrame) ->
         })
         .collect();
     let target = if jacobian {
-        RefineTarget::jacobian(target_mesh()).unwrap()
+        RefineTarget::jacobian(target).unwrap()
     } else {
-        RefineTarget::vertex(target_mesh()).unwrap()
+        RefineTarget::vertex(target).unwrap()
     };
     Problem {
         nets,
