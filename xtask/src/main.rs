@@ -98,6 +98,7 @@ const BENCH_TORI: [(&str, usize, usize); 4] = [
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> Result<()> {
+    npr_cli::allocator::keep_freed_memory();
     match Cli::parse().task {
         Task::ExportGoldenMeshes => export_golden_meshes(),
         Task::ExportBenchMeshes => export_bench_meshes(),

@@ -33,6 +33,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+pub mod allocator;
 pub mod device;
 pub mod generate;
 pub mod pictures;

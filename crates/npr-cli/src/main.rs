@@ -8,5 +8,6 @@ use clap::Parser;
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> anyhow::Result<()> {
+    npr_cli::allocator::keep_freed_memory();
     npr_cli::run(&npr_cli::Cli::parse().command)
 }
