@@ -58,8 +58,8 @@ pub struct FitProgress {
 /// How [`Fitter::gradients`] carries one latent's loss gradient back through h.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GradientPath {
-    /// Decode with h's whole graph kept, one backward pass: the fastest (a quarter less time
-    /// per step than [`GradientPath::Blocked`] in the bench), while one latent's graph fits in
+    /// Decode with h's whole graph kept, one backward pass: the fastest (17–21 % less time per
+    /// step than [`GradientPath::Blocked`] in the bench), while one latent's graph fits in
     /// memory ([`GradientPath::graph_bytes`]).
     WholeGraph,
     /// One extra forward pass of h (`infer`, for the loss's values), then h's gradient
