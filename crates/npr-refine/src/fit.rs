@@ -332,33 +332,29 @@ impl Fitter {
         path: GradientPath,
     ) -> Result<(LossTerms<f32>, GradStore)> {
         let share = 1.0 / indices.len() as f64;
-        let mut sum: Option<LossTerms<Tensor>> = None;
         let mut grads = GradStore::default();
-        for &i in indices {
-            let (t, part) = self.latent_gradients(&self.latents[i], share, path)?;
+        // `batch_mean`, as `loss_terms` uses it: the same sums and scaling, so the same values.
+        let terms = self.batch_mean(indices, |original, refined| {
+            let (t, part) = self.latent_gradients(original, refined, share, path)?;
             self.add_alpha_gradients(&mut grads, &part)?;
-            sum = Some(match sum {
-                None => t,
-                Some(s) => s.add(&t)?,
-            });
-        }
-        // Summed, then scaled: the same operations, so the same values, as `loss_terms`.
-        let values = sum.ok_or(RefineError::NoLatents)?.scale(share)?.values()?;
-        Ok((values, grads))
+            Ok(t)
+        })?;
+        Ok((terms.values()?, grads))
     }
 
-    /// One latent's loss terms (detached) and the gradients of `share` × its total.
+    /// One latent's loss terms (detached) and the gradients of `share` × its total, `refined`
+    /// being `α(original)` with its graph.
     fn latent_gradients(
         &self,
         original: &PoseLatent,
+        refined: &PoseLatent,
         share: f64,
         path: GradientPath,
     ) -> Result<(LossTerms<Tensor>, GradStore)> {
-        let refined = self.refined(original)?;
         match path {
             GradientPath::WholeGraph => {
-                let v = self.nets.decode(&refined, &self.target)?;
-                let t = self.loss.terms(&v, original, &refined)?;
+                let v = self.nets.decode(refined, &self.target)?;
+                let t = self.loss.terms(&v, original, refined)?;
                 let grads = t.total.affine(share, 0.0)?.backward()?;
                 Ok((t.detach(), grads))
             }
@@ -371,10 +367,10 @@ impl Fitter {
                 let queries = self.target.queries();
                 let out = Var::from_tensor(&applier.infer(&refined.detach(), queries)?)?;
                 let v = self.nets.vertices_of(out.as_tensor(), &self.target)?;
-                let t = self.loss.terms(&v, original, &refined)?;
+                let t = self.loss.terms(&v, original, refined)?;
                 let mut grads = t.total.affine(share, 0.0)?.backward()?;
                 if let Some(upstream) = grads.remove(out.as_tensor()) {
-                    let g = applier.latent_gradient(&refined, queries, &upstream)?;
+                    let g = applier.latent_gradient(refined, queries, &upstream)?;
                     let surrogate = ((refined.features() * &g.features)?.sum_all()?
                         + (refined.anchors() * &g.anchors)?.sum_all()?)?
                     .add(&(refined.global() * &g.global)?.sum_all()?)?;
