@@ -4,7 +4,8 @@
 //! (`madvise`), and the next allocation of it faults in fresh pages the kernel must zero. The
 //! networks free and re-allocate their whole autograd graph at every latent, so an α fit on the
 //! 84,638-face elephant spent a fifth of its CPU time in the kernel's `clear_page_erms`
-//! (perf, docs/benchmarks.md): with purging off, 8 fit steps took 21.8 s instead of 38–39 s.
+//! (perf, docs/benchmarks.md): with purging off, 8 fit steps took 20.5–26.1 s instead of
+//! 36.5–39.4 s.
 //! The price is that a process keeps its peak memory until it exits (the fit: 2.95 GB instead of
 //! 2.87 GB at the end), which for these batch programs is what they use anyway.
 //!
