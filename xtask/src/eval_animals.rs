@@ -17,7 +17,7 @@ use crate::workspace_root;
 /// Options of `cargo xtask eval-animals`.
 #[derive(Args, Debug)]
 pub struct EvalAnimalsArgs {
-    /// Training steps per source animal (small configuration, Jacobian variant).
+    /// Training steps per source animal (Jacobian variant; sizes from --config).
     #[arg(long, default_value_t = 400)]
     steps: u64,
     /// Only these source animals (`cat-lion`, `horse-elephant`; repeatable; default: both).

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use npr_cli::pictures::write_rows;
 use npr_cli::protocol::ProtocolBars;
-use npr_nets::SamplingFrame;
+use npr_nets::{NetsConfig, SamplingFrame};
 use npr_pipeline::Variant;
 use npr_pipeline::protocol::{BodyBenchmark, BodyProtocol, Training, body_protocol};
 use npr_render::View;
@@ -22,7 +22,7 @@ pub struct EvalBodyArgs {
     /// target/body-benchmark-reduced, the default).
     #[arg(long)]
     benchmark: Option<PathBuf>,
-    /// Training steps of each variant (small configuration, batch 1).
+    /// Training steps of each variant (batch 1; sizes from --config).
     #[arg(long, default_value_t = 1500)]
     steps: u64,
     /// Test poses evaluated per identity (the first N of the 300; 0: all), and as many training
@@ -62,6 +62,12 @@ pub struct EvalRunArgs {
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
+    /// Network sizes, as `train-identity --config` names them (`small`, `small-posed`,
+    /// `small-authors`, `paper` or a NetsConfig JSON file such as the ablations in
+    /// assets/configs); each variant's training takes them with its own variant. Default: the
+    /// small configuration.
+    #[arg(long)]
+    pub config: Option<NetsConfig>,
     #[command(flatten)]
     pub refine: crate::refine::RefineArgs,
     #[command(flatten)]
@@ -75,7 +81,7 @@ impl EvalRunArgs {
             seed: self.seed,
             sampling: self.sampling,
             anchor_jitter: self.anchor_jitter,
-            nets: None,
+            nets: self.config,
             fresh: self.fresh,
             device: self.device.device,
         }

@@ -512,6 +512,34 @@ mod tests {
         assert!("upright".parse::<SamplingFrame>().is_err());
     }
 
+    /// The ablation files of docs/results.md (issue 10's table of the authors' blocks) are
+    /// `small` with exactly the change their names say, so the table measures what it claims.
+    #[test]
+    fn the_ablation_files_are_small_with_the_named_blocks() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/configs");
+        let read = |name: &str| {
+            let path = dir.join(format!("ablation-{name}.json"));
+            path.to_str().unwrap().parse::<NetsConfig>().unwrap()
+        };
+        let small = NetsConfig::small_rest();
+        let with = |change: fn(&mut ExtractorConfig)| {
+            let mut config = small;
+            change(&mut config.extractor);
+            config
+        };
+        assert_eq!(read("small"), small);
+        assert_eq!(
+            read("small-transition-attention"),
+            with(|e| e.transition = TransitionKind::Attention)
+        );
+        assert_eq!(
+            read("small-vector-final"),
+            with(|e| e.final_blocks = FinalBlockKind::Vector)
+        );
+        assert_eq!(read("small-mlp-after"), with(|e| e.mlp_after_blocks = true));
+        assert_eq!(read("small-authors-blocks"), small.with_authors_blocks());
+    }
+
     #[test]
     fn files_of_the_two_field_layout_read_and_a_mixed_pair_is_refused() {
         let current =
