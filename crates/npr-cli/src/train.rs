@@ -49,7 +49,7 @@ pub struct TrainArgs {
     /// the source template at rest, each keypoint anchored there; npr-nets SamplingFrame).
     #[arg(long)]
     pub sampling: Option<SamplingFrame>,
-    /// Optimizer steps (default 2000).
+    /// Optimizer steps (default 6000).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Poses per step.
