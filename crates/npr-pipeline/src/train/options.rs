@@ -34,7 +34,7 @@ pub struct TrainOptions {
 impl TrainOptions {
     /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 6000
     /// steps at 1e-3 decaying to 1e-4, batch 1. On the embedded body 6000 steps instead of 2000
-    /// cut held-out PMD by 35 % and out-of-distribution PMD by 21 % (two seeds; docs/results.md,
+    /// cut held-out PMD by 34 % and out-of-distribution PMD by 20 % (two seeds; docs/results.md,
     /// "Training budget"), in under ten minutes on an idle 2-core CPU.
     pub fn small(variant: Variant) -> Self {
         Self {
