@@ -53,10 +53,29 @@ enum Task {
         /// Use the 1229-vertex topology notoes_collapse10pc instead of the 13380-vertex body.
         #[arg(long)]
         reduced: bool,
-        /// Write the embedded default (reduced, 64 training poses, 2 test identities × 16 test
-        /// poses and × 16 out-of-distribution poses) into assets/body/.
+        /// Write the embedded default (reduced, 64 + 64 training poses of the main and wide
+        /// samplers, 2 test identities × 16 test poses and × 16 out-of-distribution poses) into
+        /// assets/body/.
         #[arg(long)]
         assets: bool,
+    },
+    /// Write the default body identity at rest and in the plausible poses of one or more pose
+    /// samplers (main: the training and test poses' distribution; wide: the out-of-distribution
+    /// one; broad: the wide ranges drawn rest-centred) as one pose cache, for training on a
+    /// chosen pose coverage (`train-identity --train-poses`). A path ending in `.gz` is gzipped.
+    MakeBodyPoses {
+        /// `SAMPLER:COUNT:SEED`, repeatable; the draws are written in the order given (e.g.
+        /// `--draw main:64:1918986606 --draw wide:64:1002`). Choose seeds other than the
+        /// benchmark's test and out-of-distribution seeds (assets/body/identities.json) to keep
+        /// the sets apart.
+        #[arg(long, required = true)]
+        draw: Vec<String>,
+        /// The 13380-vertex body instead of the 1229-vertex topology of the embedded default.
+        #[arg(long)]
+        full: bool,
+        /// The pose cache to write (`.poseset`, or `.poseset.gz`).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Train one identity's pose model (g and h jointly, Adam) with held-out evaluation, a
     /// progress bar, a JSON-lines log and resumable checkpoints. With no arguments: the small
@@ -109,6 +128,7 @@ fn main() -> Result<()> {
             reduced,
             assets,
         } => make_body_benchmark(out, reduced, assets),
+        Task::MakeBodyPoses { draw, full, out } => make_body_poses(&draw, full, &out),
         Task::TrainIdentity(args) => {
             npr_cli::train::train_identity(&args, &workspace_root().join("target/train"))
                 .map(|_| ())
@@ -223,6 +243,70 @@ fn fetch_inception(dir: Option<PathBuf>) -> Result<()> {
         fetched.tensors,
         fetched.parameters,
         fetched.source_json.display()
+    );
+    Ok(())
+}
+
+/// One `SAMPLER:COUNT:SEED` of `make-body-poses --draw`.
+fn parse_draw(spec: &str) -> Result<(npr_data::anny::SamplerKind, usize, u64)> {
+    let fields: Vec<&str> = spec.split(':').collect();
+    let [sampler, count, seed] = fields[..] else {
+        anyhow::bail!("--draw {spec:?}: expected SAMPLER:COUNT:SEED, e.g. wide:64:1002");
+    };
+    let kind = npr_data::anny::SamplerKind::from_name(sampler)?;
+    let number = |what: &str, text: &str| {
+        text.parse::<u64>()
+            .with_context(|| format!("--draw {spec:?}: {what} {text:?} is not a whole number"))
+    };
+    Ok((kind, number("count", count)? as usize, number("seed", seed)?))
+}
+
+fn make_body_poses(draws: &[String], full: bool, out: &Path) -> Result<()> {
+    use npr_data::anny::AnnyModel;
+    use npr_data::anny::MacroParams;
+    use npr_data::anny::benchmark::{BenchmarkConfig, Resolution};
+    let draws = draws
+        .iter()
+        .map(|d| parse_draw(d))
+        .collect::<Result<Vec<_>>>()?;
+    let model = AnnyModel::load(&anny_assets()?)?;
+    let start = std::time::Instant::now();
+    let mut poses = Vec::new();
+    for &(kind, count, seed) in &draws {
+        let (drawn, rejected) = model.plausible_poses(kind, seed, count)?;
+        println!(
+            "{count} poses of {}, seed {seed} ({rejected} implausible draws rejected)",
+            kind.description()
+        );
+        poses.extend(drawn);
+    }
+    let config = BenchmarkConfig {
+        reduced: !full,
+        ..BenchmarkConfig::default()
+    };
+    let name = out
+        .file_name()
+        .map_or("body poses".into(), |n| n.to_string_lossy().into_owned());
+    let set = Resolution::of(&model, &config)?.posed_set(
+        &model,
+        &name,
+        &MacroParams::default(),
+        &poses,
+    )?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    if out.extension().is_some_and(|e| e == "gz") {
+        set.write_cache_gz(out)?;
+    } else {
+        set.write_cache(out)?;
+    }
+    println!(
+        "{}: {} poses, {} vertices, {:.1} s",
+        out.display(),
+        set.len(),
+        set.vertex_count(),
+        start.elapsed().as_secs_f64()
     );
     Ok(())
 }

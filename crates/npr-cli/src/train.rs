@@ -17,13 +17,14 @@ use npr_pipeline::{RunOptions, TrainOptions, TrainProgress, Trainer, Variant, de
 pub struct TrainArgs {
     /// The source identity's poses: a folder of OBJ files (see --template), a glTF/GLB with
     /// animation clips, or a .poseset(.gz) cache. Default: the embedded body in assets/body
-    /// (64 training poses; 16 held-out poses, also evaluated on two other body identities).
+    /// (128 training poses, 64 of the main sampler and 64 of the wide one; 16 held-out poses,
+    /// also evaluated on two other body identities, and 16 out-of-distribution poses).
     #[arg(long)]
     pub poses: Option<PathBuf>,
-    /// With the embedded default: train on this pose cache instead of its 64 training poses
+    /// With the embedded default: train on this pose cache instead of its 128 training poses
     /// (the same body template and topology, e.g. the reduced benchmark's 300 training poses,
-    /// `target/body-benchmark-reduced/train.poseset`), keeping its held-out, test and
-    /// out-of-distribution sets.
+    /// `target/body-benchmark-reduced/train.poseset`, or a mix of samplers written by `cargo
+    /// xtask make-body-poses`), keeping its held-out, test and out-of-distribution sets.
     #[arg(long, conflicts_with = "poses")]
     pub train_poses: Option<PathBuf>,
     /// File name of the template inside an OBJ folder.
@@ -73,8 +74,9 @@ pub struct TrainArgs {
     /// train-identity`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Evaluate on the held-out poses every N steps (0: only at the end).
-    #[arg(long, default_value_t = 100)]
+    /// Evaluate on the held-out poses every N steps (0: only at the end). One evaluation of the
+    /// embedded default (96 decodes with their flip counts) costs about as much as 30 steps.
+    #[arg(long, default_value_t = 200)]
     pub eval_every: u64,
     /// Write a checkpoint every N steps (0: only at the end).
     #[arg(long, default_value_t = 100)]

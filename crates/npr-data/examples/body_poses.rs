@@ -1,7 +1,7 @@
 //! Pose-sampler diagnostics: statistics over sampled poses, optionally OBJ exports for a look.
 //!
 //! `cargo run --release -p npr-data --example body_poses -- [POSES] [OUT_DIR]` prints, for each
-//! sampler (main with the training seed, wide with the out-of-distribution seed) and the first
+//! sampler (main and broad with the training seed, wide with the out-of-distribution seed) and the first
 //! POSES (300) draws, the [`pose_statistics`] of the raw draws and of the plausible
 //! (rejection-filtered) poses on the default identity, the rejection count, the
 //! [`joint_angle_statistics`] against the main ranges, and the statistics of the plausible poses
@@ -31,6 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (kind, seed) in [
         (SamplerKind::Main, config.train_seed),
         (SamplerKind::Wide, config.ood_seed),
+        (SamplerKind::Broad, config.train_seed),
     ] {
         let name = kind.description();
         let raw = PoseSampler::of(model.rig(), kind, seed)?.take(count);
@@ -59,6 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let prefix = match kind {
                 SamplerKind::Main => "pose",
                 SamplerKind::Wide => "wide-pose",
+                SamplerKind::Broad => "broad-pose",
             };
             for (i, p) in set.poses().iter().take(12).enumerate() {
                 write_obj(out.join(format!("{prefix}-{i:02}.obj")), p)?;

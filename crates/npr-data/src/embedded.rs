@@ -7,7 +7,7 @@
 //!
 //! | file | template | poses |
 //! | --- | --- | --- |
-//! | `train.poseset.gz` | default identity at rest | the first [`TRAIN_POSES`] training poses |
+//! | `train.poseset.gz` | default identity at rest | the first [`TRAIN_POSES`] training poses, then [`TRAIN_WIDE_POSES`] poses of the wide sampler drawn with [`TRAIN_WIDE_SEED`] |
 //! | `test-source.poseset.gz` | default identity at rest | the first [`TEST_POSES`] test poses |
 //! | `test-00.poseset.gz` | test identity 00 (close) at rest | the same test poses (ground truth) |
 //! | `test-10.poseset.gz` | test identity 10 (first wide one) at rest | the same test poses |
@@ -17,6 +17,14 @@
 //! [`default_body`] returns them as one [`TransferSet`] named [`BODY_SET`]: training on
 //! `train`, evaluating on the test poses (all held out) with the two identities as references,
 //! and on the out-of-distribution poses likewise.
+//!
+//! Why the training set mixes two samplers: trained on main poses alone, the default's model
+//! reconstructs the wide sampler's poses with 10× its held-out error (joints bent past any
+//! training pose collapse); half main and half wide poses cut that error 3× and lower the
+//! held-out error too, at the same steps (`docs/results.md`, "Pose coverage"). The wide
+//! training poses are drawn with their own seed, so the out-of-distribution set stays unseen,
+//! but it is then held out from a sampler the model was trained on: the check measures
+//! generalization to new poses of the wide ranges, no longer extrapolation beyond them.
 //!
 //! `identities.json` lists the seeds and the two identities' parameters.
 //! `cargo xtask make-body-benchmark --assets` regenerates it all. With the feature
@@ -33,8 +41,12 @@ use crate::anny::benchmark::{
 use crate::anny::{AnnyModel, SamplerKind};
 use crate::{DataError, EvalPoses, PoseSet, Result, TransferSet};
 
-/// Training poses stored.
+/// Training poses of the main sampler stored (the benchmark's first ones).
 pub const TRAIN_POSES: usize = 64;
+/// Training poses of the wide sampler ([`SamplerKind::Wide`]) stored after them.
+pub const TRAIN_WIDE_POSES: usize = 64;
+/// Seed of the wide training poses (not the benchmark's out-of-distribution seed).
+pub const TRAIN_WIDE_SEED: u64 = 0x7472_7764;
 /// Test poses stored per identity.
 pub const TEST_POSES: usize = 16;
 /// Out-of-distribution poses stored per identity.
@@ -49,7 +61,7 @@ fn gz_path(dir: &Path, stem: &str) -> PathBuf {
 }
 
 /// The committed files, compiled into the crate (feature `embedded-body`, on by default: about
-/// 2.7 MB), so a binary finds them wherever it runs, without the repository beside it.
+/// 3.7 MB), so a binary finds them wherever it runs, without the repository beside it.
 #[cfg(feature = "embedded-body")]
 mod files {
     /// `(stem, gzip cache)` of every set of the embedded body.
@@ -149,6 +161,14 @@ fn rounded(set: &PoseSet) -> Result<PoseSet> {
     PoseSet::new(set.name(), round(set.template())?, poses)
 }
 
+/// The wide sampler's training poses of the embedded body (local rotations), stored after the
+/// main ones in `train.poseset.gz`.
+pub fn train_wide_rotations(model: &AnnyModel) -> Result<Vec<Vec<glam::DMat3>>> {
+    Ok(model
+        .plausible_poses(SamplerKind::Wide, TRAIN_WIDE_SEED, TRAIN_WIDE_POSES)?
+        .0)
+}
+
 /// Generates the embedded sets from the model into `dir`.
 pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFile>> {
     std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
@@ -160,7 +180,8 @@ pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFi
         ..BenchmarkConfig::default()
     };
     let resolution = Resolution::of(model, &config)?;
-    let poses = BenchmarkPoses::new(model, &config)?;
+    let mut poses = BenchmarkPoses::new(model, &config)?;
+    poses.train.extend(train_wide_rotations(model)?);
     let identities = config.identities();
     let tests: Vec<_> = TEST_IDENTITIES
         .iter()
@@ -184,7 +205,12 @@ pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFi
         "seeds": {
             "train": config.train_seed, "test": config.test_seed,
             "identities": config.identity_seed, "ood": config.ood_seed,
+            "train_wide": TRAIN_WIDE_SEED,
         },
+        "train_samplers": [
+            format!("{TRAIN_POSES} poses of {}", SamplerKind::Main.description()),
+            format!("{TRAIN_WIDE_POSES} poses of {}", SamplerKind::Wide.description()),
+        ],
         "ood_source": "ood-source.poseset.gz",
         "ood_sampler": SamplerKind::Wide.description(),
         "test_identities": ids,

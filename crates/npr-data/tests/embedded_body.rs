@@ -3,7 +3,10 @@
 
 use npr_data::anny::MacroParams;
 use npr_data::anny::benchmark::{BenchmarkConfig, Resolution};
-use npr_data::embedded::{OOD_POSES, TEST_IDENTITIES, TEST_POSES, TRAIN_POSES, default_body};
+use npr_data::embedded::{
+    OOD_POSES, TEST_IDENTITIES, TEST_POSES, TRAIN_POSES, TRAIN_WIDE_POSES, default_body,
+    train_wide_rotations,
+};
 
 mod common;
 use common::model;
@@ -13,7 +16,7 @@ fn embedded_body_loads() {
     let body = default_body().unwrap();
     let (test, ood) = (body.eval().unwrap(), body.out_of_distribution().unwrap());
     assert!(body.held_out_marks().iter().all(|&h| h));
-    assert_eq!(body.train().len(), TRAIN_POSES);
+    assert_eq!(body.train().len(), TRAIN_POSES + TRAIN_WIDE_POSES);
     assert_eq!(test.source().len(), TEST_POSES);
     assert_eq!(test.targets().len(), TEST_IDENTITIES.len());
     let faces = body.train().template().faces();
@@ -54,14 +57,15 @@ fn embedded_body_loads() {
     assert!(h > 15.0 && h < 18.0, "{h}");
 }
 
-/// The committed test and out-of-distribution poses are what the samplers draw today (so the
-/// main sampler is unchanged); skips unless `cargo xtask fetch-data` has run.
+/// The committed training, test and out-of-distribution poses are what the samplers draw today
+/// (so neither sampler changed); skips unless `cargo xtask fetch-data` has run.
 #[test]
 fn embedded_poses_match_the_samplers() {
     let Some(m) = model() else { return };
     let body = default_body().unwrap();
     let (test, ood) = (body.eval().unwrap(), body.out_of_distribution().unwrap());
     let config = BenchmarkConfig {
+        train_poses: TRAIN_POSES,
         test_poses: TEST_POSES,
         ood_poses: OOD_POSES,
         reduced: true,
@@ -69,7 +73,10 @@ fn embedded_poses_match_the_samplers() {
     };
     let resolution = Resolution::of(m, &config).unwrap();
     let default = MacroParams::default();
+    let mut train = config.train_rotations(m).unwrap();
+    train.extend(train_wide_rotations(m).unwrap());
     for (committed, rotations) in [
+        (body.train(), train),
         (test.source(), config.test_rotations(m).unwrap()),
         (ood.source(), config.ood_rotations(m).unwrap()),
     ] {

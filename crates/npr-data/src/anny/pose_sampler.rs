@@ -15,6 +15,9 @@
 //! - [`SamplerKind::Wide`], the out-of-distribution poses: [`WIDE_JOINT_LIMITS`] (each range
 //!   contains the main one), each angle uniform in its range ([`AngleDraw::Uniform`]), so most
 //!   joints sit far from rest and many beyond the main ranges.
+//! - [`SamplerKind::Broad`], for training sets with more coverage: the wide ranges drawn
+//!   rest-centred like the main ones, so most joints stay near rest and the tails reach the wide
+//!   bounds (a distribution between the other two, for measuring what pose coverage buys).
 //!
 //! A pose depends only on the distribution, the seed and the draw index, never on the identity:
 //! the same pose is the same joint angles for every body.
@@ -59,6 +62,8 @@ pub enum SamplerKind {
     Main,
     /// Out-of-distribution poses: [`WIDE_JOINT_LIMITS`], [`AngleDraw::Uniform`].
     Wide,
+    /// Broader training poses: [`WIDE_JOINT_LIMITS`], [`AngleDraw::RestCentredNormal`].
+    Broad,
 }
 
 impl SamplerKind {
@@ -66,25 +71,26 @@ impl SamplerKind {
     pub fn limits(self) -> &'static [JointLimit] {
         match self {
             Self::Main => &MAIN_JOINT_LIMITS,
-            Self::Wide => &WIDE_JOINT_LIMITS,
+            Self::Wide | Self::Broad => &WIDE_JOINT_LIMITS,
         }
     }
 
     /// How each angle is drawn.
     pub fn draw(self) -> AngleDraw {
         match self {
-            Self::Main => AngleDraw::RestCentredNormal,
+            Self::Main | Self::Broad => AngleDraw::RestCentredNormal,
             Self::Wide => AngleDraw::Uniform,
         }
     }
 
     /// The body parts a plausible pose keeps the forearms and hands out of: the torso for
     /// [`Main`](Self::Main) (the check the benchmark's training and test poses were made with);
-    /// the torso and all of the body but the arms (torso, head, legs) for [`Wide`](Self::Wide).
+    /// the torso and all of the body but the arms (torso, head, legs) for [`Wide`](Self::Wide)
+    /// and [`Broad`](Self::Broad), whose arms reach the head and the legs.
     pub fn guarded_parts(self) -> &'static [BodyPart] {
         match self {
             Self::Main => &[BodyPart::Torso],
-            Self::Wide => &[BodyPart::Torso, BodyPart::AllButArms],
+            Self::Wide | Self::Broad => &[BodyPart::Torso, BodyPart::AllButArms],
         }
     }
 
@@ -93,6 +99,20 @@ impl SamplerKind {
         match self {
             Self::Main => "main: MAIN_JOINT_LIMITS, rest-centred normal angles",
             Self::Wide => "wide: WIDE_JOINT_LIMITS, angles uniform in their ranges",
+            Self::Broad => "broad: WIDE_JOINT_LIMITS, rest-centred normal angles",
+        }
+    }
+
+    /// The kind named `name` (`main`, `wide` or `broad`, as on the command line).
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "main" => Ok(Self::Main),
+            "wide" => Ok(Self::Wide),
+            "broad" => Ok(Self::Broad),
+            other => Err(DataError::InvalidArgument {
+                name: "sampler",
+                message: format!("unknown pose sampler {other:?}; use main, wide or broad"),
+            }),
         }
     }
 }
@@ -342,7 +362,7 @@ mod tests {
     #[test]
     fn seeded_and_deterministic() {
         let rig = test_rig();
-        for kind in [SamplerKind::Main, SamplerKind::Wide] {
+        for kind in [SamplerKind::Main, SamplerKind::Wide, SamplerKind::Broad] {
             let a = PoseSampler::of(&rig, kind, 3).unwrap().take(5);
             let b = PoseSampler::of(&rig, kind, 3).unwrap().take(5);
             let c = PoseSampler::of(&rig, kind, 4).unwrap().take(5);
@@ -380,6 +400,40 @@ mod tests {
     }
 
     #[test]
+    fn broad_reaches_the_wide_ranges_but_stays_near_rest() {
+        let rig = test_rig();
+        let (main, broad, wide) = (
+            PoseSampler::main(&rig, 9).unwrap().take(400),
+            PoseSampler::of(&rig, SamplerKind::Broad, 9).unwrap().take(400),
+            PoseSampler::wide(&rig, 9).unwrap().take(400),
+        );
+        let stats = |poses| joint_angle_statistics(&rig, &MAIN_JOINT_LIMITS, poses).unwrap();
+        let (m, b, w) = (stats(&main), stats(&broad), stats(&wide));
+        assert!(m.mean < b.mean && b.mean < w.mean, "{m:?} {b:?} {w:?}");
+        assert!(b.joints_outside > 0.0, "{b:?}");
+        let wide_stats = joint_angle_statistics(&rig, &WIDE_JOINT_LIMITS, &broad).unwrap();
+        assert_eq!(wide_stats.joints_outside, 0.0);
+        // Rest-centred: half the elbow draws stay straight; the tail still flexes beyond the
+        // main range's 100°.
+        let elbow = rig.index_of("lowerarm01.L").unwrap();
+        let flexion = |p: &Vec<DMat3>| euler_degrees(p[elbow])[0];
+        let straight = broad.iter().filter(|p| flexion(p).abs() < 1e-6).count();
+        let beyond = broad.iter().filter(|p| flexion(p) < -100.0).count();
+        assert!((160..240).contains(&straight), "{straight}");
+        assert!(beyond > 0, "no elbow beyond the main range in 400 draws");
+    }
+
+    #[test]
+    fn samplers_are_found_by_name() {
+        for kind in [SamplerKind::Main, SamplerKind::Wide, SamplerKind::Broad] {
+            let name = kind.description().split(':').next().unwrap();
+            assert_eq!(SamplerKind::from_name(name).unwrap(), kind);
+        }
+        let err = SamplerKind::from_name("uniform").unwrap_err().to_string();
+        assert!(err.contains("use main, wide or broad"), "{err}");
+    }
+
+    #[test]
     fn refuses_bad_limits() {
         let rig = test_rig();
         let mut limits = WIDE_JOINT_LIMITS;
@@ -400,12 +454,12 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
-        /// Every angle lies in its range, for either sampler and any seed, both as drawn and as
+        /// Every angle lies in its range, for every sampler and any seed, both as drawn and as
         /// recovered from the rotation matrices.
         #[test]
-        fn every_angle_inside_its_range(seed in any::<u64>(), wide in any::<bool>()) {
+        fn every_angle_inside_its_range(seed in any::<u64>(), which in 0..3usize) {
             let rig = test_rig();
-            let kind = if wide { SamplerKind::Wide } else { SamplerKind::Main };
+            let kind = [SamplerKind::Main, SamplerKind::Wide, SamplerKind::Broad][which];
             let mut sampler = PoseSampler::of(&rig, kind, seed).unwrap();
             for _ in 0..4 {
                 for (angles, limit) in sampler.sample_angles().into_iter().zip(kind.limits()) {
