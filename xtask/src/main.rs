@@ -258,7 +258,11 @@ fn parse_draw(spec: &str) -> Result<(npr_data::anny::SamplerKind, usize, u64)> {
         text.parse::<u64>()
             .with_context(|| format!("--draw {spec:?}: {what} {text:?} is not a whole number"))
     };
-    Ok((kind, number("count", count)? as usize, number("seed", seed)?))
+    Ok((
+        kind,
+        number("count", count)? as usize,
+        number("seed", seed)?,
+    ))
 }
 
 fn make_body_poses(draws: &[String], full: bool, out: &Path) -> Result<()> {

@@ -404,7 +404,9 @@ mod tests {
         let rig = test_rig();
         let (main, broad, wide) = (
             PoseSampler::main(&rig, 9).unwrap().take(400),
-            PoseSampler::of(&rig, SamplerKind::Broad, 9).unwrap().take(400),
+            PoseSampler::of(&rig, SamplerKind::Broad, 9)
+                .unwrap()
+                .take(400),
             PoseSampler::wide(&rig, 9).unwrap().take(400),
         );
         let stats = |poses| joint_angle_statistics(&rig, &MAIN_JOINT_LIMITS, poses).unwrap();
