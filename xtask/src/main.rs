@@ -359,3 +359,39 @@ fn make_body_benchmark(out: Option<PathBuf>, reduced: bool, assets: bool) -> Res
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_draw;
+    use npr_data::anny::SamplerKind;
+
+    #[test]
+    fn draws_are_parsed_or_refused_with_the_fix() {
+        assert_eq!(
+            parse_draw("wide:64:1002").unwrap(),
+            (SamplerKind::Wide, 64, 1002)
+        );
+        assert_eq!(parse_draw("broad:1:0").unwrap(), (SamplerKind::Broad, 1, 0));
+        let err = |spec: &str| format!("{:#}", parse_draw(spec).unwrap_err());
+        assert!(
+            err("wide:64").contains("expected SAMPLER:COUNT:SEED"),
+            "{}",
+            err("wide:64")
+        );
+        assert!(
+            err("wide:x:1").contains("count \"x\" is not a whole number"),
+            "{}",
+            err("wide:x:1")
+        );
+        assert!(
+            err("wide:1:-3").contains("seed \"-3\""),
+            "{}",
+            err("wide:1:-3")
+        );
+        assert!(
+            err("uniform:1:1").contains("use main, wide or broad"),
+            "{}",
+            err("uniform:1:1")
+        );
+    }
+}
