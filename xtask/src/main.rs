@@ -372,26 +372,14 @@ mod tests {
             (SamplerKind::Wide, 64, 1002)
         );
         assert_eq!(parse_draw("broad:1:0").unwrap(), (SamplerKind::Broad, 1, 0));
-        let err = |spec: &str| format!("{:#}", parse_draw(spec).unwrap_err());
-        assert!(
-            err("wide:64").contains("expected SAMPLER:COUNT:SEED"),
-            "{}",
-            err("wide:64")
-        );
-        assert!(
-            err("wide:x:1").contains("count \"x\" is not a whole number"),
-            "{}",
-            err("wide:x:1")
-        );
-        assert!(
-            err("wide:1:-3").contains("seed \"-3\""),
-            "{}",
-            err("wide:1:-3")
-        );
-        assert!(
-            err("uniform:1:1").contains("use main, wide or broad"),
-            "{}",
-            err("uniform:1:1")
-        );
+        for (spec, fix) in [
+            ("wide:64", "expected SAMPLER:COUNT:SEED"),
+            ("wide:x:1", "count \"x\" is not a whole number"),
+            ("wide:1:-3", "seed \"-3\" is not a whole number"),
+            ("uniform:1:1", "use main, wide or broad"),
+        ] {
+            let err = format!("{:#}", parse_draw(spec).unwrap_err());
+            assert!(err.contains(fix), "{spec}: {err}");
+        }
     }
 }
