@@ -62,7 +62,7 @@ enum Task {
     /// Write the default body identity at rest and in the plausible poses of one or more pose
     /// samplers (main: the training and test poses' distribution; wide: the out-of-distribution
     /// one; broad: the wide ranges drawn rest-centred) as one pose cache, for training on a
-    /// chosen pose coverage (`train-identity --train-poses`). A path ending in `.gz` is gzipped.
+    /// chosen pose coverage (`train-identity --train-poses`).
     MakeBodyPoses {
         /// `SAMPLER:COUNT:SEED`, repeatable; the draws are written in the order given (e.g.
         /// `--draw main:64:1918986606 --draw wide:64:1002`). Choose seeds other than the
@@ -73,7 +73,8 @@ enum Task {
         /// The 13380-vertex body instead of the 1229-vertex topology of the embedded default.
         #[arg(long)]
         full: bool,
-        /// The pose cache to write (`.poseset`, or `.poseset.gz`).
+        /// The pose cache to write (`.poseset`, or `.poseset.gz` for gzip), parent folders
+        /// created.
         #[arg(long)]
         out: PathBuf,
     },
@@ -273,6 +274,13 @@ fn make_body_poses(draws: &[String], full: bool, out: &Path) -> Result<()> {
         .iter()
         .map(|d| parse_draw(d))
         .collect::<Result<Vec<_>>>()?;
+    // Checked before drawing: `train-identity --train-poses` reads only these names.
+    let Some(gzip) = npr_data::pose_cache_gzip(out) else {
+        anyhow::bail!(
+            "--out {}: a pose cache's name ends in .poseset or .poseset.gz",
+            out.display()
+        );
+    };
     let model = AnnyModel::load(&anny_assets()?)?;
     let start = std::time::Instant::now();
     let mut poses = Vec::new();
@@ -297,10 +305,7 @@ fn make_body_poses(draws: &[String], full: bool, out: &Path) -> Result<()> {
         &MacroParams::default(),
         &poses,
     )?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    if out.extension().is_some_and(|e| e == "gz") {
+    if gzip {
         set.write_cache_gz(out)?;
     } else {
         set.write_cache(out)?;

@@ -161,27 +161,33 @@ fn rounded(set: &PoseSet) -> Result<PoseSet> {
     PoseSet::new(set.name(), round(set.template())?, poses)
 }
 
-/// The wide sampler's training poses of the embedded body (local rotations), stored after the
-/// main ones in `train.poseset.gz`.
-pub fn train_wide_rotations(model: &AnnyModel) -> Result<Vec<Vec<glam::DMat3>>> {
-    Ok(model
-        .plausible_poses(SamplerKind::Wide, TRAIN_WIDE_SEED, TRAIN_WIDE_POSES)?
-        .0)
-}
-
-/// Generates the embedded sets from the model into `dir`.
-pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFile>> {
-    std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
-    let config = BenchmarkConfig {
+/// The benchmark configuration the embedded sets are drawn with (reduced topology, default
+/// seeds, [`TRAIN_POSES`], [`TEST_POSES`] and [`OOD_POSES`]).
+pub fn config() -> BenchmarkConfig {
+    BenchmarkConfig {
         train_poses: TRAIN_POSES,
         test_poses: TEST_POSES,
         ood_poses: OOD_POSES,
         reduced: true,
         ..BenchmarkConfig::default()
-    };
+    }
+}
+
+/// The embedded body's poses (local rotations): the benchmark's of [`config`], with the
+/// [`TRAIN_WIDE_POSES`] wide poses of [`TRAIN_WIDE_SEED`] after the main training poses.
+pub fn poses(model: &AnnyModel) -> Result<BenchmarkPoses> {
+    let mut poses = BenchmarkPoses::new(model, &config())?;
+    let (wide, _) = model.plausible_poses(SamplerKind::Wide, TRAIN_WIDE_SEED, TRAIN_WIDE_POSES)?;
+    poses.train.extend(wide);
+    Ok(poses)
+}
+
+/// Generates the embedded sets from the model into `dir`.
+pub fn write_default_body(model: &AnnyModel, dir: &Path) -> Result<Vec<WrittenFile>> {
+    std::fs::create_dir_all(dir).map_err(DataError::io(dir))?;
+    let config = config();
     let resolution = Resolution::of(model, &config)?;
-    let mut poses = BenchmarkPoses::new(model, &config)?;
-    poses.train.extend(train_wide_rotations(model)?);
+    let poses = poses(model)?;
     let identities = config.identities();
     let tests: Vec<_> = TEST_IDENTITIES
         .iter()

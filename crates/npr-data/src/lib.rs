@@ -61,7 +61,9 @@ pub mod sumner;
 
 pub use error::{DataError, Result};
 pub use naming::{first_number, natural_cmp};
-pub use open::{InputKind, PoseFileOptions, input_stem, open_poses, open_template};
+pub use open::{
+    InputKind, PoseFileOptions, input_stem, open_poses, open_template, pose_cache_gzip,
+};
 pub use paths::DataPaths;
 pub use pose_set::{PoseSet, list_obj_files};
 pub use transfer_set::{EvalPoses, TransferSet};

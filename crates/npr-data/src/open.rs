@@ -13,6 +13,16 @@ use crate::{DataError, PoseSet, Result};
 /// The file-name endings of pose caches (any case) and whether each is gzip-compressed.
 const CACHE_SUFFIXES: [(&str, bool); 2] = [(".poseset.gz", true), (".poseset", false)];
 
+/// Whether `path`'s name is a pose cache's (`.poseset` or `.poseset.gz`, any case), and if so
+/// whether it is gzip-compressed; the one reading of the suffixes, for writers too.
+pub fn pose_cache_gzip(path: &Path) -> Option<bool> {
+    let lower = path.to_string_lossy().to_ascii_lowercase();
+    CACHE_SUFFIXES
+        .iter()
+        .find(|(suffix, _)| lower.ends_with(suffix))
+        .map(|&(_, gzip)| gzip)
+}
+
 /// What a path names, by its form: a folder, a pose cache, or a mesh file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InputKind {
@@ -41,11 +51,7 @@ impl InputKind {
         if path.is_dir() {
             return Ok(Self::ObjFolder);
         }
-        let lower = path.to_string_lossy().to_ascii_lowercase();
-        let cache = CACHE_SUFFIXES
-            .iter()
-            .find(|(suffix, _)| lower.ends_with(suffix));
-        let kind = if let Some(&(_, gzip)) = cache {
+        let kind = if let Some(gzip) = pose_cache_gzip(path) {
             Self::PoseCache { gzip }
         } else if let Some(mesh) = MeshKind::of(path) {
             Self::Mesh(mesh)
@@ -183,6 +189,18 @@ mod tests {
             ("pose.1.obj", "pose.1"),
         ] {
             assert_eq!(input_stem(Path::new(path)), stem, "{path}");
+        }
+    }
+
+    #[test]
+    fn pose_cache_names_are_read_from_their_suffix_whether_or_not_they_exist() {
+        for (path, gzip) in [
+            ("out/mix.poseset.gz", Some(true)),
+            ("MIX.POSESET", Some(false)),
+            ("mix.gz", None),
+            ("mix.obj", None),
+        ] {
+            assert_eq!(pose_cache_gzip(Path::new(path)), gzip, "{path}");
         }
     }
 

@@ -2,10 +2,9 @@
 //! regeneration check).
 
 use npr_data::anny::MacroParams;
-use npr_data::anny::benchmark::{BenchmarkConfig, Resolution};
+use npr_data::anny::benchmark::Resolution;
 use npr_data::embedded::{
     OOD_POSES, TEST_IDENTITIES, TEST_POSES, TRAIN_POSES, TRAIN_WIDE_POSES, default_body,
-    train_wide_rotations,
 };
 
 mod common;
@@ -64,24 +63,16 @@ fn embedded_poses_match_the_samplers() {
     let Some(m) = model() else { return };
     let body = default_body().unwrap();
     let (test, ood) = (body.eval().unwrap(), body.out_of_distribution().unwrap());
-    let config = BenchmarkConfig {
-        train_poses: TRAIN_POSES,
-        test_poses: TEST_POSES,
-        ood_poses: OOD_POSES,
-        reduced: true,
-        ..BenchmarkConfig::default()
-    };
-    let resolution = Resolution::of(m, &config).unwrap();
+    let resolution = Resolution::of(m, &npr_data::embedded::config()).unwrap();
     let default = MacroParams::default();
-    let mut train = config.train_rotations(m).unwrap();
-    train.extend(train_wide_rotations(m).unwrap());
+    let poses = npr_data::embedded::poses(m).unwrap();
     for (committed, rotations) in [
-        (body.train(), train),
-        (test.source(), config.test_rotations(m).unwrap()),
-        (ood.source(), config.ood_rotations(m).unwrap()),
+        (body.train(), &poses.train),
+        (test.source(), &poses.test),
+        (ood.source(), &poses.ood),
     ] {
         let fresh = resolution
-            .posed_set(m, "fresh", &default, &rotations)
+            .posed_set(m, "fresh", &default, rotations)
             .unwrap();
         for (a, b) in committed.poses().iter().zip(fresh.poses()) {
             // The committed positions are rounded to f32 (relative error ≤ 6e-8).

@@ -67,6 +67,19 @@ pub enum SamplerKind {
 }
 
 impl SamplerKind {
+    /// Every distribution, in the order of the enum.
+    pub const ALL: [Self; 3] = [Self::Main, Self::Wide, Self::Broad];
+
+    /// The distribution's name, as on the command line ([`from_name`](Self::from_name)) and
+    /// at the head of its [`description`](Self::description).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Main => "main",
+            Self::Wide => "wide",
+            Self::Broad => "broad",
+        }
+    }
+
     /// The joint ranges.
     pub fn limits(self) -> &'static [JointLimit] {
         match self {
@@ -103,17 +116,15 @@ impl SamplerKind {
         }
     }
 
-    /// The kind named `name` (`main`, `wide` or `broad`, as on the command line).
+    /// The kind named `name` ([`name`](Self::name): `main`, `wide` or `broad`).
     pub fn from_name(name: &str) -> Result<Self> {
-        match name {
-            "main" => Ok(Self::Main),
-            "wide" => Ok(Self::Wide),
-            "broad" => Ok(Self::Broad),
-            other => Err(DataError::InvalidArgument {
+        Self::ALL
+            .into_iter()
+            .find(|kind| kind.name() == name)
+            .ok_or_else(|| DataError::InvalidArgument {
                 name: "sampler",
-                message: format!("unknown pose sampler {other:?}; use main, wide or broad"),
-            }),
-        }
+                message: format!("unknown pose sampler {name:?}; use main, wide or broad"),
+            })
     }
 }
 
@@ -362,7 +373,7 @@ mod tests {
     #[test]
     fn seeded_and_deterministic() {
         let rig = test_rig();
-        for kind in [SamplerKind::Main, SamplerKind::Wide, SamplerKind::Broad] {
+        for kind in SamplerKind::ALL {
             let a = PoseSampler::of(&rig, kind, 3).unwrap().take(5);
             let b = PoseSampler::of(&rig, kind, 3).unwrap().take(5);
             let c = PoseSampler::of(&rig, kind, 4).unwrap().take(5);
@@ -427,9 +438,12 @@ mod tests {
 
     #[test]
     fn samplers_are_found_by_name() {
-        for kind in [SamplerKind::Main, SamplerKind::Wide, SamplerKind::Broad] {
-            let name = kind.description().split(':').next().unwrap();
-            assert_eq!(SamplerKind::from_name(name).unwrap(), kind);
+        for kind in SamplerKind::ALL {
+            assert_eq!(SamplerKind::from_name(kind.name()).unwrap(), kind);
+            assert!(
+                kind.description()
+                    .starts_with(&format!("{}: ", kind.name()))
+            );
         }
         let err = SamplerKind::from_name("uniform").unwrap_err().to_string();
         assert!(err.contains("use main, wide or broad"), "{err}");
@@ -459,9 +473,9 @@ mod tests {
         /// Every angle lies in its range, for every sampler and any seed, both as drawn and as
         /// recovered from the rotation matrices.
         #[test]
-        fn every_angle_inside_its_range(seed in any::<u64>(), which in 0..3usize) {
+        fn every_angle_inside_its_range(seed in any::<u64>(), which in 0..SamplerKind::ALL.len()) {
             let rig = test_rig();
-            let kind = [SamplerKind::Main, SamplerKind::Wide, SamplerKind::Broad][which];
+            let kind = SamplerKind::ALL[which];
             let mut sampler = PoseSampler::of(&rig, kind, seed).unwrap();
             for _ in 0..4 {
                 for (angles, limit) in sampler.sample_angles().into_iter().zip(kind.limits()) {
