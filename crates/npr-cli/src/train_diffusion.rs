@@ -8,7 +8,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{PoseFileOptions, open_poses};
-use npr_diffusion::{DiffusionConfig, TrainOptions};
+use npr_diffusion::{DiffusionConfig, Prediction, Standardization, TrainOptions};
+use npr_nets::SamplingFrame;
 use npr_pipeline::{PoseModel, Resume};
 
 use crate::transfer::model_folder;
@@ -29,6 +30,17 @@ pub struct TrainDiffusionArgs {
     /// 6 blocks, 4 heads).
     #[arg(long, default_value = "small")]
     config: String,
+    /// What the latents are standardized by: `per-anchor` (each token's mean pose subtracted:
+    /// the data is the pose alone; needs a model whose g samples at rest), `per-channel` (one
+    /// mean per channel: the data is the whole keypoint cloud, template and pose), or `auto`:
+    /// per-anchor when the model samples at rest (the embedded default does), else per-channel.
+    #[arg(long, default_value = "auto")]
+    standardization: String,
+    /// What the denoisers predict: `velocity` (v = √ᾱ ε − √(1 − ᾱ) x₀, well conditioned at
+    /// every noise level) or `noise` (ε, the paper's Eq. 7–8; on the embedded body its DDPM
+    /// samples fall apart, docs/results.md).
+    #[arg(long, default_value = "velocity")]
+    prediction: String,
     /// Optimizer steps (default: 3000).
     #[arg(long)]
     steps: Option<u64>,
@@ -64,11 +76,22 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
             .with_context(|| format!("reading the training poses {}", path.display()))?,
         None => npr_data::embedded::default_body()?.train().clone(),
     };
-    let config = match args.config.as_str() {
+    let mut config = match args.config.as_str() {
         "small" => DiffusionConfig::small(),
         "paper" => DiffusionConfig::paper(),
         other => anyhow::bail!("--config {other}: use small or paper"),
     };
+    config.standardization = match args.standardization.as_str() {
+        "auto" if model.nets().config().extractor.sampling == SamplingFrame::Rest => {
+            Standardization::PerAnchor
+        }
+        "auto" => Standardization::PerChannel,
+        name => Standardization::from_name(name).with_context(|| {
+            format!("--standardization {name}: use auto, per-anchor or per-channel")
+        })?,
+    };
+    config.prediction = Prediction::from_name(&args.prediction)
+        .with_context(|| format!("--prediction {}: use noise or velocity", args.prediction))?;
     let defaults = TrainOptions::small();
     let options = TrainOptions {
         config,
@@ -79,7 +102,8 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         ..defaults
     };
     println!(
-        "model {} ({} variant), {} training poses from {}, {} steps of batch {} at lr {:e}",
+        "model {} ({} variant), {} training poses from {}, {} steps of batch {} at lr {:e}, \
+         latents standardized {}, predicting {}",
         model_dir.display(),
         model.variant(),
         poses.len(),
@@ -88,7 +112,9 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
             .map_or("the embedded body".into(), |p| p.display().to_string()),
         options.steps,
         options.batch,
-        options.lr
+        options.lr,
+        options.config.standardization.name(),
+        options.config.prediction.name()
     );
     let t = Instant::now();
     let bar = ProgressBar::new(options.steps);

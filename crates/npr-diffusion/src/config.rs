@@ -3,7 +3,7 @@
 use npr_nets::AdamConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::{DenoiserConfig, DiffusionError, Result, ScheduleConfig};
+use crate::{DenoiserConfig, DiffusionError, Prediction, Result, ScheduleConfig, Standardization};
 
 /// The sizes of both stages and the noise schedule.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -14,25 +14,41 @@ pub struct DiffusionConfig {
     pub feature_denoiser: DenoiserConfig,
     /// `T` and the β range.
     pub schedule: ScheduleConfig,
+    /// What the latents are standardized by (absent from models stored before it existed:
+    /// [`Standardization::PerChannel`]).
+    #[serde(default)]
+    pub standardization: Standardization,
+    /// What both denoisers predict (absent from models stored before it existed:
+    /// [`Prediction::Noise`]).
+    #[serde(default)]
+    pub prediction: Prediction,
 }
 
 impl DiffusionConfig {
-    /// The paper's: SALAD-sized denoisers ([`DenoiserConfig::paper`]) for both stages and its
-    /// schedule (T = 1000, β 1e-4 → 5e-2).
+    /// The paper's sizes: SALAD-sized denoisers ([`DenoiserConfig::paper`]) for both stages and
+    /// its schedule (T = 1000, β 1e-4 → 5e-2); like [`DiffusionConfig::small`], velocity
+    /// prediction instead of the paper's noise and per-channel standardization (the one valid
+    /// for every latent set; [`Standardization::PerAnchor`] for an extractor sampling at rest).
     pub fn paper() -> Self {
         Self {
             keypoint_denoiser: DenoiserConfig::paper(),
             feature_denoiser: DenoiserConfig::paper(),
             schedule: ScheduleConfig::default(),
+            standardization: Standardization::PerChannel,
+            prediction: Prediction::Velocity,
         }
     }
 
-    /// [`DenoiserConfig::small`] for both stages, the paper's schedule.
+    /// [`DenoiserConfig::small`] for both stages, the paper's schedule, velocity prediction
+    /// ([`Prediction::Velocity`]: with the paper's noise prediction, DDPM samples of the
+    /// embedded body fall apart; docs/results.md) and per-channel standardization.
     pub fn small() -> Self {
         Self {
             keypoint_denoiser: DenoiserConfig::small(),
             feature_denoiser: DenoiserConfig::small(),
             schedule: ScheduleConfig::default(),
+            standardization: Standardization::PerChannel,
+            prediction: Prediction::Velocity,
         }
     }
 

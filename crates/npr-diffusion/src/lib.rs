@@ -14,18 +14,23 @@
 //!   conditioned on its own keypoint); for an extractor sampling at rest both condition every
 //!   token on its own anchor too (see [`KeypointDiffusion`]'s module).
 //! - [`LatentSet`] (the training latents, checked to share one set of anchors), [`LatentStats`]
-//!   (per-channel standardization stored with the model), [`LatentDiffusion`] (both stages, the
+//!   (the standardization, stored with the model), [`LatentDiffusion`] (both stages, the
 //!   schedule, the statistics and anchors; a folder on disk).
 //! - [`Trainer`] / [`train`]: Adam on `L_Z + L_H`, seeded batches, atomic checkpoints from
 //!   which a killed run resumes bit for bit; [`LatentDiffusion::sample`]: seeded DDPM or DDIM
 //!   sampling of complete [`npr_nets::PoseLatent`]s (the global code recomputed by g).
 //!
-//! Choices the paper leaves open, decided here: standardization per channel over all
-//! keypoints of all training latents; denoisers of width 64, 3 blocks, 4 heads on the CPU
+//! Choices the paper leaves open, decided here: standardization per anchor (each token's mean
+//! pose subtracted) for an extractor sampling at rest, per channel otherwise
+//! ([`Standardization`]); denoisers of width 64, 3 blocks, 4 heads on the CPU
 //! ([`DiffusionConfig::small`]) and SALAD's 512 / 6 / 4 ([`DiffusionConfig::paper`]);
 //! sinusoidal timestep features through an MLP, injected by adaptive LayerNorm instead of
 //! SALAD's gated linear layers; both stages trained together, stage 2 on the clean keypoints;
 //! batch 16 with a cosine learning-rate decay from the paper's 1e-3 ([`TrainOptions::small`]).
+//! One departs from the paper, measured: the denoisers predict the velocity
+//! `v = √ᾱ ε − √(1 − ᾱ) x_0` rather than the noise of Eq. 7–8 ([`Prediction`]); with noise
+//! prediction the paper's schedule (`√ᾱ_T ≈ 3e-6`) made DDPM samples of the embedded body
+//! fall apart.
 //!
 //! Networks run in f32; the schedule's coefficients are computed in f64.
 //!
@@ -53,6 +58,7 @@ mod data;
 mod denoiser;
 mod error;
 mod model;
+mod prediction;
 mod sample;
 mod schedule;
 mod stages;
@@ -66,10 +72,11 @@ pub use data::LatentSet;
 pub use denoiser::{DenoiserConfig, SetDenoiser};
 pub use error::{DiffusionError, Result};
 pub use model::{DIFFUSION_FORMAT, LatentDiffusion, LatentShape};
+pub use prediction::Prediction;
 pub use sample::{CLEAN_CLIP, SampleOptions, SampleProgress, Sampler, Stage};
 pub use schedule::{DdimStep, NoiseSchedule, ScheduleConfig};
 pub use stages::{FeatureDiffusion, KeypointDiffusion};
-pub use stats::{LatentStats, MIN_STD};
+pub use stats::{LatentStats, MIN_STD, Standardization};
 pub use time_embedding::TimestepEmbedding;
 pub use train::{
     CheckpointPolicy, StepDraw, StepLosses, TRAIN_STATE_FORMAT, Trained, Trainer, train,

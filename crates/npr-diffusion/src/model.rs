@@ -78,7 +78,7 @@ impl LatentDiffusion {
             dim: set.dim(),
             anchored: set.anchors().is_some(),
         };
-        let stats = LatentStats::of(set)?;
+        let stats = LatentStats::of(set, config.standardization)?;
         Self::build(
             config,
             shape,
@@ -123,7 +123,7 @@ impl LatentDiffusion {
         )?;
         let standardized_anchors = anchors
             .as_ref()
-            .map(|a| stats.standardize_keypoints(a))
+            .map(|a| stats.standardize_anchors(a))
             .transpose()?;
         Ok(Self {
             varmap,
@@ -201,6 +201,19 @@ impl LatentDiffusion {
     /// `x_t = √ᾱ_t x_0 + √(1 − ᾱ_t) ε` for each set of the batch (`x_0`, `ε`  `B by K by C`,
     /// `t  B`).
     pub fn diffuse(&self, x0: &Tensor, noise: &Tensor, t: &[usize]) -> Result<Tensor> {
+        let (a, b) = self.forward_columns(t)?;
+        Ok((x0.broadcast_mul(&a)? + noise.broadcast_mul(&b)?)?)
+    }
+
+    /// What the denoisers learn to output for clean data `x_0` diffused with `noise` (both
+    /// `B by K by C`) to `t  B` ([`Prediction::target`] of the configured prediction).
+    pub fn training_target(&self, x0: &Tensor, noise: &Tensor, t: &[usize]) -> Result<Tensor> {
+        let (a, b) = self.forward_columns(t)?;
+        self.config.prediction.target(x0, noise, &a, &b)
+    }
+
+    /// The forward coefficients `√ᾱ_t` and `√(1 − ᾱ_t)` of each set's `t`, as `B by 1 by 1`.
+    fn forward_columns(&self, t: &[usize]) -> Result<(Tensor, Tensor)> {
         let (a, b): (Vec<f32>, Vec<f32>) = t
             .iter()
             .map(|&i| {
@@ -208,8 +221,8 @@ impl LatentDiffusion {
                 (a as f32, b as f32)
             })
             .unzip();
-        let column = |v: Vec<f32>| Tensor::from_vec(v, (t.len(), 1, 1), x0.device());
-        Ok((x0.broadcast_mul(&column(a)?)? + noise.broadcast_mul(&column(b)?)?)?)
+        let column = |v: Vec<f32>| Tensor::from_vec(v, (t.len(), 1, 1), self.device());
+        Ok((column(a)?, column(b)?))
     }
 
     /// Writes the model folder `dir` (created if missing; its files replaced).
@@ -277,13 +290,19 @@ impl LatentDiffusion {
                 ),
             ));
         }
-        let stats =
-            LatentStats::from_tensors(&mut tensors, stored.shape.dim, device).map_err(|e| {
-                bad(
-                    &stats_path,
-                    format!("{e}; the folder is damaged: train again"),
-                )
-            })?;
+        let stats = LatentStats::from_tensors(
+            &mut tensors,
+            stored.config.standardization,
+            k,
+            stored.shape.dim,
+            device,
+        )
+        .map_err(|e| {
+            bad(
+                &stats_path,
+                format!("{e}; the folder is damaged: train again"),
+            )
+        })?;
         let weights = dir.join(WEIGHTS_FILE);
         if weights.exists() {
             stored.config.validate()?;

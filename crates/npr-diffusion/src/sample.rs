@@ -12,11 +12,12 @@ use crate::{DiffusionError, LatentDiffusion, Result};
 
 /// How the reverse process runs.
 ///
-/// Both samplers predict the clean sample `x̂_0` from the network's `ε̂`
-/// ([`crate::NoiseSchedule::clean_estimate`]) and clamp it to ±[`CLEAN_CLIP`] standardized
-/// units before stepping (the original DDPM code's `clip_denoised`). With the paper's schedule
-/// `√ᾱ_t` is about 3e-6 at `T`, so the network's error reaches `x̂_0` multiplied by up to 3e5.
-/// Measured without the clamp: DDIM put two-mode test samples at 11 standard deviations instead
+/// Both samplers read the clean sample `x̂_0` and the noise `ε̂` off the network's output
+/// ([`crate::Prediction::estimates`]) and clamp `x̂_0` to ±[`CLEAN_CLIP`] standardized units
+/// before stepping (the original DDPM code's `clip_denoised`); DDIM steps with the network's
+/// `ε̂`. With the paper's schedule `√ᾱ_t` is about 3e-6 at `T`, so a noise prediction's error
+/// reaches `x̂_0` multiplied by up to 3e5 ([`crate::Prediction::Noise`]). Measured without the
+/// clamp: DDIM put two-mode test samples at 11 standard deviations instead
 /// of 1, and the ancestral step in its `ε̂` form (Eq. 9 plus noise, algebraically the same
 /// posterior mean) drove the 600-step body model's samples to 1.4e5 standard deviations, because
 /// at high noise it grows `x` by `1/√α_t` unless `ε̂` cancels it exactly.
@@ -190,9 +191,9 @@ impl LatentDiffusion {
         let k = self.shape().keypoints;
         let mut x = self.gaussian(rngs, k, channels)?;
         for (j, &i) in timesteps.iter().enumerate() {
-            let eps = predict(&x, &vec![i; b])?;
-            let (ca, ce) = schedule.clean_estimate(i);
-            let clean = ((&x * ca)? + (&eps * ce)?)?.clamp(-CLEAN_CLIP, CLEAN_CLIP)?;
+            let out = predict(&x, &vec![i; b])?;
+            let (clean, eps) = self.config().prediction.estimates(schedule, i, &x, &out)?;
+            let clean = clean.clamp(-CLEAN_CLIP, CLEAN_CLIP)?;
             let next = match sampler {
                 Sampler::Ddpm => {
                     let (c0, ct, var) = schedule.posterior(i);

@@ -212,10 +212,12 @@ impl Trainer {
         let eps_h = Tensor::from_slice(&draw.feature_noise, (b, k, d), device)?;
         let z_t = self.model.diffuse(&z0, &eps_z, &draw.keypoint_t)?;
         let h_t = self.model.diffuse(&h0, &eps_h, &draw.feature_t)?;
-        let lz = (self.model.keypoint_noise(&z_t, &draw.keypoint_t)? - eps_z)?
+        let target_z = self.model.training_target(&z0, &eps_z, &draw.keypoint_t)?;
+        let target_h = self.model.training_target(&h0, &eps_h, &draw.feature_t)?;
+        let lz = (self.model.keypoint_noise(&z_t, &draw.keypoint_t)? - target_z)?
             .sqr()?
             .mean_all()?;
-        let lh = (self.model.feature_noise(&h_t, &z0, &draw.feature_t)? - eps_h)?
+        let lh = (self.model.feature_noise(&h_t, &z0, &draw.feature_t)? - target_h)?
             .sqr()?
             .mean_all()?;
         Ok((lz, lh))

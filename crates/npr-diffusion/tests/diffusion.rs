@@ -9,8 +9,8 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
 use npr_diffusion::{
-    CheckpointPolicy, DenoiserConfig, DiffusionConfig, DiffusionError, LatentDiffusion,
-    SampleOptions, Sampler, ScheduleConfig, TrainOptions, Trainer, train,
+    CheckpointPolicy, DenoiserConfig, DiffusionConfig, DiffusionError, LatentDiffusion, Prediction,
+    SampleOptions, Sampler, ScheduleConfig, Standardization, TrainOptions, Trainer, train,
 };
 use npr_nets::{NetsConfig, PoseExtractor, PoseLatent, SeededInit};
 
@@ -75,6 +75,8 @@ fn tiny_options(steps: u64) -> TrainOptions {
             keypoint_denoiser: denoiser,
             feature_denoiser: denoiser,
             schedule: ScheduleConfig::default(),
+            standardization: Standardization::PerChannel,
+            prediction: Prediction::Noise,
         },
         steps,
         batch: 16,
@@ -117,16 +119,31 @@ fn bits(latents: &[PoseLatent]) -> Vec<u32> {
 /// Trains on the two-mode set and checks that samples fall in both modes and nowhere between:
 /// every sample's keypoints sit at their anchors shifted by `±SHIFT` (one sign per sample), its
 /// features have the sign of its mode, and anchored samples carry the training anchors.
-fn learns_both_modes(anchored: bool) {
+fn learns_both_modes(anchored: bool, standardization: Standardization, prediction: Prediction) {
     let data = two_modes(32, anchored);
-    let trained = train(&data, tiny_options(800), None, |_| {}).unwrap();
+    // Velocity prediction learns this toy more slowly: at 800 steps one keypoint of one of the
+    // 40 samples lay 0.32 from its mode (slack 0.3), still on its mode's side.
+    let steps = match prediction {
+        Prediction::Noise => 800,
+        Prediction::Velocity => 1200,
+    };
+    let mut options = tiny_options(steps);
+    options.config.standardization = standardization;
+    options.config.prediction = prediction;
+    let trained = train(&data, options, None, |_| {}).unwrap();
     let log = &trained.log;
     let early: f32 = log[..50].iter().map(|l| l.keypoints + l.features).sum();
     let late: f32 = log[log.len() - 50..]
         .iter()
         .map(|l| l.keypoints + l.features)
         .sum();
-    assert!(late < 0.5 * early, "loss {early} -> {late}");
+    // A velocity target keeps an irreducible part at high noise (v → −x_0 where x_t carries no
+    // signal: the data's variance, about 1 per value), so its loss falls by less.
+    let fall = match prediction {
+        Prediction::Noise => 0.5,
+        Prediction::Velocity => 0.75,
+    };
+    assert!(late < fall * early, "loss {early} -> {late}");
 
     let g = extractor();
     let options = SampleOptions {
@@ -182,12 +199,36 @@ fn learns_both_modes(anchored: bool) {
 
 #[test]
 fn learns_two_modes_without_anchors() {
-    learns_both_modes(false);
+    learns_both_modes(false, Standardization::PerChannel, Prediction::Noise);
 }
 
 #[test]
 fn learns_two_modes_per_anchor() {
-    learns_both_modes(true);
+    learns_both_modes(true, Standardization::PerChannel, Prediction::Noise);
+}
+
+#[test]
+fn learns_two_modes_standardized_per_anchor() {
+    learns_both_modes(true, Standardization::PerAnchor, Prediction::Noise);
+}
+
+#[test]
+fn learns_two_modes_predicting_velocity() {
+    learns_both_modes(true, Standardization::PerAnchor, Prediction::Velocity);
+}
+
+/// Per-anchor standardization needs anchors; without them it is refused naming the fix.
+#[test]
+fn per_anchor_standardization_needs_anchors() {
+    let mut options = tiny_options(2);
+    options.config.standardization = Standardization::PerAnchor;
+    match train(&two_modes(4, false), options, None, |_| {}) {
+        Err(DiffusionError::InvalidOption { field, message }) => {
+            assert_eq!(field, "standardization");
+            assert!(message.contains("per-channel"), "{message}");
+        }
+        r => panic!("expected InvalidOption, got {:?}", r.map(|_| ())),
+    }
 }
 
 /// The same seed gives the same latents bit for bit (also after a save and load), another seed
