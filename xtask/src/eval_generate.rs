@@ -1,7 +1,8 @@
 //! `cargo xtask eval-generate`: npr-pipeline's generation protocol
 //! ([`npr_pipeline::protocol::generation_protocol`]: generated poses, the Gaussian floor and the
 //! training-pose ceiling scored with COV, MMD and 1-NNA against held-out poses) on the embedded
-//! body, with the model folder named on the command line; prints the table, writes the picture.
+//! body or a Sumner & Popović animal, with the model folder named on the command line
+//! (optionally training its diffusion model first); prints the table, writes the picture.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -9,19 +10,35 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
 use npr_cli::pictures::write_rows;
-use npr_diffusion::{SampleOptions, Sampler};
-use npr_pipeline::PoseModel;
+use npr_data::DataPaths;
+use npr_diffusion::{DiffusionConfig, SampleOptions, Sampler, Standardization, TrainOptions};
+use npr_nets::SamplingFrame;
+use npr_pipeline::protocol::AnimalPair;
 use npr_pipeline::protocol::{GenerationProtocol, generation_protocol};
+use npr_pipeline::{PoseModel, Resume};
 use npr_render::View;
 
 /// Options of `cargo xtask eval-generate`.
 #[derive(Args, Debug)]
 pub struct EvalGenerateArgs {
-    /// A model folder trained on the embedded body, with a diffusion model
-    /// (`npr train-diffusion --model M`).
+    /// A model folder trained on the set's source (`xtask train-identity` for the body, the
+    /// pair's `model/` of `xtask eval-animals` for an animal), with a diffusion model
+    /// (`npr train-diffusion --model M`, or --train).
     #[arg(long)]
     model: PathBuf,
+    /// The identity and its references: `body` (the embedded body: its 16 held-out poses, also
+    /// on test-00 and test-10) or a Sumner & Popović pair of ../shared/data (`horse-elephant`:
+    /// the 24 odd gallop frames held out, also on the elephant's deformation-transfer
+    /// references; `cat-lion`: cat poses 7–9, also on the lion).
+    #[arg(long, default_value = "body")]
+    set: String,
+    /// First train the model's diffusion model on the set's training poses, with the defaults
+    /// of `npr train-diffusion` (small configuration, 3000 steps, standardization per anchor
+    /// when g samples at rest); an interrupted training resumes.
+    #[arg(long)]
+    train: bool,
     /// Poses generated (and drawn from the Gaussian floor).
     #[arg(long, default_value_t = 300)]
     count: usize,
@@ -49,8 +66,28 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
     let start = Instant::now();
     let model = PoseModel::load(&args.model, &Device::Cpu)
         .with_context(|| format!("loading {}", args.model.display()))?;
+    let set = match args.set.as_str() {
+        "body" => npr_data::embedded::default_body()?,
+        name => {
+            let paths = DataPaths::beside(&crate::workspace_root());
+            if !paths.shared_available() {
+                bail!(
+                    "{}: the shared data folder is not there; --set {name} needs the Sumner & \
+                     Popović meshes (set NPR_SHARED_DATA to its location)",
+                    paths.shared.display()
+                );
+            }
+            AnimalPair::sumner(&paths)?
+                .into_iter()
+                .find(|p| p.name() == name)
+                .with_context(|| format!("--set {name}: use body, cat-lion or horse-elephant"))?
+                .set
+        }
+    };
+    if args.train {
+        train_diffusion(&model, &args.model, set.train().poses())?;
+    }
     let diffusion = model.load_diffusion(&args.model, &Device::Cpu)?;
-    let body = npr_data::embedded::default_body()?;
     let protocol = GenerationProtocol {
         count: args.count,
         sample: SampleOptions {
@@ -59,7 +96,7 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
             ..SampleOptions::default()
         },
     };
-    let report = generation_protocol(&model, &args.model, &diffusion, &body, &protocol)?;
+    let report = generation_protocol(&model, &args.model, &diffusion, &set, &protocol)?;
     println!(
         "{} poses sampled with {sampler:?} (seed {}) in {:.1} s; references: {} held-out poses; \
          ceiling: the {} training poses",
@@ -73,6 +110,46 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
         "picture: {}; {:.0} s in all",
         png.display(),
         start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Trains `model`'s diffusion model on `poses` with `npr train-diffusion`'s defaults.
+fn train_diffusion(
+    model: &PoseModel,
+    model_dir: &std::path::Path,
+    poses: &[npr_geom::TriMesh],
+) -> Result<()> {
+    let mut config = DiffusionConfig::small();
+    config.standardization =
+        Standardization::suited(model.nets().config().extractor.sampling == SamplingFrame::Rest);
+    let options = TrainOptions {
+        config,
+        ..TrainOptions::small()
+    };
+    let bar = ProgressBar::new(options.steps);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} diffusion steps (eta {eta})",
+        )
+        .expect("valid template"),
+    );
+    let t = Instant::now();
+    let trained = model.train_diffusion(model_dir, poses, options, Resume::DIFFUSION, |l| {
+        bar.set_position(l.step)
+    })?;
+    bar.finish_and_clear();
+    let last = &trained.log[trained.log.len().saturating_sub(100)..];
+    let n = last.len().max(1) as f32;
+    println!(
+        "diffusion model trained on {} poses in {:.0} s ({} standardization, {} prediction); \
+         mean loss of the last 100 steps: keypoints {:.4}, features {:.4}",
+        poses.len(),
+        t.elapsed().as_secs_f64(),
+        options.config.standardization.name(),
+        options.config.prediction.name(),
+        last.iter().map(|l| l.keypoints).sum::<f32>() / n,
+        last.iter().map(|l| l.features).sum::<f32>() / n,
     );
     Ok(())
 }

@@ -82,10 +82,9 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         other => anyhow::bail!("--config {other}: use small or paper"),
     };
     config.standardization = match args.standardization.as_str() {
-        "auto" if model.nets().config().extractor.sampling == SamplingFrame::Rest => {
-            Standardization::PerAnchor
+        "auto" => {
+            Standardization::suited(model.nets().config().extractor.sampling == SamplingFrame::Rest)
         }
-        "auto" => Standardization::PerChannel,
         name => Standardization::from_name(name).with_context(|| {
             format!("--standardization {name}: use auto, per-anchor or per-channel")
         })?,

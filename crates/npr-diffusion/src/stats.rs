@@ -40,6 +40,16 @@ impl Standardization {
         }
     }
 
+    /// The standardization that suits latents with anchors (`anchored`: an extractor sampling
+    /// at rest) or without: [`Standardization::PerAnchor`] or [`Standardization::PerChannel`].
+    pub fn suited(anchored: bool) -> Self {
+        if anchored {
+            Self::PerAnchor
+        } else {
+            Self::PerChannel
+        }
+    }
+
     /// The standardization named `name` ([`Standardization::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
         [Self::PerChannel, Self::PerAnchor]
