@@ -206,7 +206,7 @@ impl LatentDiffusion {
     }
 
     /// What the denoisers learn to output for clean data `x_0` diffused with `noise` (both
-    /// `B by K by C`) to `t  B` ([`Prediction::target`] of the configured prediction).
+    /// `B by K by C`) to `t  B` ([`crate::Prediction::target`] of the configured prediction).
     pub fn training_target(&self, x0: &Tensor, noise: &Tensor, t: &[usize]) -> Result<Tensor> {
         let (a, b) = self.forward_columns(t)?;
         self.config.prediction.target(x0, noise, &a, &b)
