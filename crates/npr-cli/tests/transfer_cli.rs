@@ -119,3 +119,46 @@ fn bad_inputs_get_clear_messages() {
     let err = String::from_utf8_lossy(&unknown.stderr);
     assert!(err.contains("mesh.stl") && err.contains(".obj"), "{err}");
 }
+
+/// `npr train-diffusion`'s choices are checked with messages that name the option and the fix:
+/// unknown names, and per-anchor standardization on a model whose g samples posed (its latents
+/// have no anchors).
+#[test]
+fn train_diffusion_options_get_clear_messages() {
+    let root = tempfile::tempdir().unwrap();
+    let model = model_dir(root.path());
+    let poses = assets().join("test-source.poseset.gz");
+    let run = |option: &str, value: &str| {
+        let o = npr(&[
+            "train-diffusion",
+            "--model",
+            model.to_str().unwrap(),
+            "--poses",
+            poses.to_str().unwrap(),
+            "--steps",
+            "1",
+            option,
+            value,
+        ]);
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!err.contains("panicked"), "{err}");
+        err
+    };
+    let err = run("--prediction", "x0");
+    assert!(
+        err.contains("--prediction x0") && err.contains("noise or velocity"),
+        "{err}"
+    );
+    let err = run("--standardization", "per-pose");
+    assert!(
+        err.contains("--standardization per-pose") && err.contains("per-anchor or per-channel"),
+        "{err}"
+    );
+    // NetsConfig::small samples posed: no anchors to standardize by.
+    let err = run("--standardization", "per-anchor");
+    assert!(
+        err.contains("anchors") && err.contains("use per-channel"),
+        "{err}"
+    );
+}
