@@ -6,7 +6,6 @@ use anyhow::{Result, bail};
 use clap::Args;
 use npr_cli::pictures::write_rows;
 use npr_cli::protocol::ProtocolBars;
-use npr_data::DataPaths;
 use npr_io::gltf::{MorphExportOptions, write_morph_animation};
 use npr_pipeline::protocol::{AnimalPair, AnimalProtocol, animal_protocol, animal_table};
 use npr_render::View;
@@ -28,14 +27,7 @@ pub struct EvalAnimalsArgs {
 }
 
 pub fn eval_animals(args: &EvalAnimalsArgs) -> Result<()> {
-    let paths = DataPaths::beside(&crate::workspace_root());
-    if !paths.shared_available() {
-        bail!(
-            "{}: the shared data folder is not there; eval-animals needs the Sumner & Popović \
-             meshes (set NPR_SHARED_DATA to its location)",
-            paths.shared.display()
-        );
-    }
+    let paths = crate::shared_data("eval-animals needs the Sumner & Popović meshes")?;
     let out = args
         .run
         .out

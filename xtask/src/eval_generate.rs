@@ -10,11 +10,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use npr_cli::pictures::write_rows;
-use npr_data::DataPaths;
 use npr_diffusion::{DiffusionConfig, SampleOptions, Sampler, Standardization, TrainOptions};
-use npr_nets::SamplingFrame;
 use npr_pipeline::protocol::AnimalPair;
 use npr_pipeline::protocol::{GenerationProtocol, generation_protocol};
 use npr_pipeline::{PoseModel, Resume};
@@ -69,14 +66,8 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
     let set = match args.set.as_str() {
         "body" => npr_data::embedded::default_body()?,
         name => {
-            let paths = DataPaths::beside(&crate::workspace_root());
-            if !paths.shared_available() {
-                bail!(
-                    "{}: the shared data folder is not there; --set {name} needs the Sumner & \
-                     Popović meshes (set NPR_SHARED_DATA to its location)",
-                    paths.shared.display()
-                );
-            }
+            let paths =
+                crate::shared_data(&format!("--set {name} needs the Sumner & Popović meshes"))?;
             AnimalPair::sumner(&paths)?
                 .into_iter()
                 .find(|p| p.name() == name)
@@ -85,7 +76,27 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
         }
     };
     if args.train {
-        train_diffusion(&model, &args.model, set.train().poses())?;
+        // `npr train-diffusion`'s defaults: the small configuration, standardization by auto.
+        let mut config = DiffusionConfig::small();
+        config.standardization = Standardization::suited(model.samples_at_rest());
+        println!(
+            "training the diffusion model on {} poses of {} ({} standardization, {} prediction)",
+            set.train().len(),
+            set.name(),
+            config.standardization.name(),
+            config.prediction.name()
+        );
+        let options = TrainOptions {
+            config,
+            ..TrainOptions::small()
+        };
+        npr_cli::train_diffusion::train(
+            &model,
+            &args.model,
+            set.train().poses(),
+            options,
+            Resume::DIFFUSION,
+        )?;
     }
     let diffusion = model.load_diffusion(&args.model, &Device::Cpu)?;
     let protocol = GenerationProtocol {
@@ -110,46 +121,6 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
         "picture: {}; {:.0} s in all",
         png.display(),
         start.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-/// Trains `model`'s diffusion model on `poses` with `npr train-diffusion`'s defaults.
-fn train_diffusion(
-    model: &PoseModel,
-    model_dir: &std::path::Path,
-    poses: &[npr_geom::TriMesh],
-) -> Result<()> {
-    let mut config = DiffusionConfig::small();
-    config.standardization =
-        Standardization::suited(model.nets().config().extractor.sampling == SamplingFrame::Rest);
-    let options = TrainOptions {
-        config,
-        ..TrainOptions::small()
-    };
-    let bar = ProgressBar::new(options.steps);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} diffusion steps (eta {eta})",
-        )
-        .expect("valid template"),
-    );
-    let t = Instant::now();
-    let trained = model.train_diffusion(model_dir, poses, options, Resume::DIFFUSION, |l| {
-        bar.set_position(l.step)
-    })?;
-    bar.finish_and_clear();
-    let last = &trained.log[trained.log.len().saturating_sub(100)..];
-    let n = last.len().max(1) as f32;
-    println!(
-        "diffusion model trained on {} poses in {:.0} s ({} standardization, {} prediction); \
-         mean loss of the last 100 steps: keypoints {:.4}, features {:.4}",
-        poses.len(),
-        t.elapsed().as_secs_f64(),
-        options.config.standardization.name(),
-        options.config.prediction.name(),
-        last.iter().map(|l| l.keypoints).sum::<f32>() / n,
-        last.iter().map(|l| l.features).sum::<f32>() / n,
     );
     Ok(())
 }

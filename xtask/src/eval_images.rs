@@ -10,7 +10,6 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use clap::Args;
 use npr_cli::protocol::ProtocolBars;
-use npr_data::DataPaths;
 use npr_data::animals::{ANIMAL_NAMES, animal_set};
 use npr_eval::KidOptions;
 use npr_nets::SamplingFrame;
@@ -67,14 +66,7 @@ pub struct EvalImagesArgs {
 }
 
 pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
-    let paths = DataPaths::beside(&crate::workspace_root());
-    if !paths.shared_available() {
-        bail!(
-            "{}: the shared data folder is not there; eval-images needs its meshes (set \
-             NPR_SHARED_DATA to its location)",
-            paths.shared.display()
-        );
-    }
+    let paths = crate::shared_data("eval-images needs its meshes")?;
     let out = args
         .out
         .clone()

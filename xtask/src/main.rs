@@ -146,6 +146,20 @@ fn workspace_root() -> PathBuf {
     root.canonicalize().unwrap_or(root)
 }
 
+/// The shared data folder beside the workspace, or an error saying it is missing, what needs it
+/// (`needs`, e.g. "eval-images needs its meshes") and how to point to it.
+fn shared_data(needs: &str) -> Result<npr_data::DataPaths> {
+    let paths = npr_data::DataPaths::beside(&workspace_root());
+    if !paths.shared_available() {
+        anyhow::bail!(
+            "{}: the shared data folder is not there; {needs} (set NPR_SHARED_DATA to its \
+             location)",
+            paths.shared.display()
+        );
+    }
+    Ok(paths)
+}
+
 fn export_golden_meshes() -> Result<()> {
     let root = workspace_root();
     for (source, target) in [("CesiumMan.glb", "cesium_man.obj"), ("Fox.glb", "fox.obj")] {

@@ -1,7 +1,7 @@
 //! `npr train-diffusion`: trains the cascaded diffusion model of a model's source identity on
 //! its training poses.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -9,7 +9,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{PoseFileOptions, open_poses};
 use npr_diffusion::{DiffusionConfig, Prediction, Standardization, TrainOptions};
-use npr_nets::SamplingFrame;
+use npr_geom::TriMesh;
 use npr_pipeline::{PoseModel, Resume};
 
 use crate::transfer::model_folder;
@@ -82,9 +82,7 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         other => anyhow::bail!("--config {other}: use small or paper"),
     };
     config.standardization = match args.standardization.as_str() {
-        "auto" => {
-            Standardization::suited(model.nets().config().extractor.sampling == SamplingFrame::Rest)
-        }
+        "auto" => Standardization::suited(model.samples_at_rest()),
         name => Standardization::from_name(name).with_context(|| {
             format!("--standardization {name}: use auto, per-anchor or per-channel")
         })?,
@@ -115,6 +113,26 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         options.config.standardization.name(),
         options.config.prediction.name()
     );
+    train(
+        &model,
+        &model_dir,
+        poses.poses(),
+        options,
+        Resume::DIFFUSION
+            .fresh(args.fresh)
+            .every(args.checkpoint_every),
+    )
+}
+
+/// Trains `model`'s diffusion model on `poses` (stored in `model_dir/diffusion/`) with a
+/// progress bar, then prints the time and the mean losses of the first and last 100 steps.
+pub fn train(
+    model: &PoseModel,
+    model_dir: &Path,
+    poses: &[TriMesh],
+    options: TrainOptions,
+    resume: Resume,
+) -> Result<()> {
     let t = Instant::now();
     let bar = ProgressBar::new(options.steps);
     bar.set_style(
@@ -124,21 +142,13 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         .expect("valid template"),
     );
     let trained = model
-        .train_diffusion(
-            &model_dir,
-            poses.poses(),
-            options,
-            Resume::DIFFUSION
-                .fresh(args.fresh)
-                .every(args.checkpoint_every),
-            |l| {
-                bar.set_position(l.step);
-                bar.set_message(format!(
-                    "keypoints {:.4} features {:.4}",
-                    l.keypoints, l.features
-                ));
-            },
-        )
+        .train_diffusion(model_dir, poses, options, resume, |l| {
+            bar.set_position(l.step);
+            bar.set_message(format!(
+                "keypoints {:.4} features {:.4}",
+                l.keypoints, l.features
+            ));
+        })
         .context("training the diffusion model")?;
     bar.finish_and_clear();
     let window = |from: usize, to: usize| {
@@ -164,7 +174,7 @@ pub fn run(args: &TrainDiffusionArgs) -> Result<()> {
         last.0,
         first.1,
         last.1,
-        PoseModel::diffusion_dir(&model_dir).display()
+        PoseModel::diffusion_dir(model_dir).display()
     );
     Ok(())
 }

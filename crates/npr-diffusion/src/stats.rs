@@ -32,6 +32,9 @@ pub enum Standardization {
 }
 
 impl Standardization {
+    /// Every standardization, in the order of the enum.
+    pub const ALL: [Self; 2] = [Self::PerChannel, Self::PerAnchor];
+
     /// The name used on the command line and in `config.json`.
     pub fn name(self) -> &'static str {
         match self {
@@ -52,9 +55,7 @@ impl Standardization {
 
     /// The standardization named `name` ([`Standardization::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
-        [Self::PerChannel, Self::PerAnchor]
-            .into_iter()
-            .find(|s| s.name() == name)
+        Self::ALL.into_iter().find(|s| s.name() == name)
     }
 }
 
@@ -120,13 +121,30 @@ impl LatentStats {
             }
             (_, anchors) => anchors,
         };
-        let (keypoint_mean, keypoint_std) = moments(set.keypoints(), per_token)?;
-        let (feature_mean, feature_std) = moments(set.features(), per_token)?;
-        let (anchor_mean, anchor_std) = match (per_token, anchors) {
-            (true, Some(a)) => moments(&a.unsqueeze(0)?, false)?,
-            _ => (keypoint_mean.clone(), keypoint_std.clone()),
+        let anchor = match (per_token, anchors) {
+            (true, Some(a)) => Some(moments(&a.unsqueeze(0)?, false)?),
+            _ => None,
         };
-        Ok(Self {
+        Ok(Self::new(
+            standardization,
+            moments(set.keypoints(), per_token)?,
+            moments(set.features(), per_token)?,
+            anchor,
+        ))
+    }
+
+    /// The statistics from `(mean, std)` pairs; without the anchors' own (per-channel
+    /// standardization), anchors take the keypoints' (they are rest positions of the same
+    /// points).
+    fn new(
+        standardization: Standardization,
+        (keypoint_mean, keypoint_std): (Tensor, Tensor),
+        (feature_mean, feature_std): (Tensor, Tensor),
+        anchor: Option<(Tensor, Tensor)>,
+    ) -> Self {
+        let (anchor_mean, anchor_std) =
+            anchor.unwrap_or_else(|| (keypoint_mean.clone(), keypoint_std.clone()));
+        Self {
             standardization,
             keypoint_mean,
             keypoint_std,
@@ -134,7 +152,7 @@ impl LatentStats {
             feature_std,
             anchor_mean,
             anchor_std,
-        })
+        }
     }
 
     /// How the statistics standardize.
@@ -232,24 +250,14 @@ impl LatentStats {
         };
         let per_token = standardization == Standardization::PerAnchor;
         let mean = |c: usize| if per_token { vec![k, c] } else { vec![c] };
-        let keypoint_mean = take(NAMES[0], mean(3))?;
-        let keypoint_std = take(NAMES[1], vec![3])?;
-        let feature_mean = take(NAMES[2], mean(dim))?;
-        let feature_std = take(NAMES[3], vec![dim])?;
-        let (anchor_mean, anchor_std) = if per_token {
-            (take(NAMES[4], vec![3])?, take(NAMES[5], vec![3])?)
+        let keypoint = (take(NAMES[0], mean(3))?, take(NAMES[1], vec![3])?);
+        let feature = (take(NAMES[2], mean(dim))?, take(NAMES[3], vec![dim])?);
+        let anchor = if per_token {
+            Some((take(NAMES[4], vec![3])?, take(NAMES[5], vec![3])?))
         } else {
-            (keypoint_mean.clone(), keypoint_std.clone())
+            None
         };
-        Ok(Self {
-            standardization,
-            keypoint_mean,
-            keypoint_std,
-            feature_mean,
-            feature_std,
-            anchor_mean,
-            anchor_std,
-        })
+        Ok(Self::new(standardization, keypoint, feature, anchor))
     }
 }
 

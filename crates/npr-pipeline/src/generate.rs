@@ -127,7 +127,7 @@ impl PoseModel {
         let diffusion = LatentDiffusion::load(&dir, device)?;
         let e = &self.nets().config().extractor;
         let shape = diffusion.shape();
-        let rest = e.sampling == npr_nets::SamplingFrame::Rest;
+        let rest = self.samples_at_rest();
         if (shape.keypoints, shape.dim, shape.anchored) != (e.keypoints, e.latent_dim, rest) {
             return Err(PipelineError::BadCheckpoint {
                 path: dir,

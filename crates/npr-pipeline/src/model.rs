@@ -75,6 +75,12 @@ impl PoseModel {
         self.nets.config().variant
     }
 
+    /// Whether g samples its keypoints at rest ([`npr_nets::SamplingFrame::Rest`]): its latents
+    /// then carry anchors, one rest point per token.
+    pub fn samples_at_rest(&self) -> bool {
+        self.nets.config().extractor.sampling == npr_nets::SamplingFrame::Rest
+    }
+
     /// The source template, prepared as a decoding target (reconstruction).
     pub fn source(&self) -> &TargetTemplate {
         &self.source
