@@ -11,9 +11,10 @@ use candle_core::Device;
 use clap::Args;
 use npr_cli::protocol::ProtocolBars;
 use npr_data::animals::{ANIMAL_NAMES, animal_set};
+use npr_diffusion::{DiffusionConfig, SampleOptions, Sampler, Standardization};
 use npr_eval::KidOptions;
 use npr_nets::SamplingFrame;
-use npr_pipeline::protocol::{ImageProtocol, Training, image_protocol};
+use npr_pipeline::protocol::{GeneratedPoses, ImageProtocol, Training, image_protocol};
 use npr_render::{EvalProtocol, write_png};
 use npr_vision::InceptionV3;
 use npr_vision::classifier::TrainOptions;
@@ -47,6 +48,20 @@ pub struct EvalImagesArgs {
     /// Epochs of the identity classifier's training.
     #[arg(long, default_value_t = 8)]
     classifier_epochs: usize,
+    /// The `jacobian + α` rows: α fitted per (source, target) pair.
+    #[command(flatten)]
+    refine: crate::refine::RefineArgs,
+    /// Steps of each source's diffusion model (`npr train-diffusion`'s small configuration,
+    /// batch and learning rate; standardized per anchor when g samples at rest) for the
+    /// `generated` rows; 0: no generated rows.
+    #[arg(long, default_value_t = 3000)]
+    diffusion_steps: u64,
+    /// The generated rows' sampler: `ddim` or `ddpm`.
+    #[arg(long, default_value = "ddim")]
+    sampler: String,
+    /// DDIM steps.
+    #[arg(long, default_value_t = 50)]
+    ddim_steps: usize,
     /// Seed of the trainings and of KID's subsets.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -66,6 +81,13 @@ pub struct EvalImagesArgs {
 }
 
 pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
+    let sampler = match args.sampler.as_str() {
+        "ddpm" => Sampler::Ddpm,
+        "ddim" => Sampler::Ddim {
+            steps: args.ddim_steps,
+        },
+        other => bail!("--sampler {other}: use ddpm or ddim"),
+    };
     let paths = crate::shared_data("eval-images needs its meshes")?;
     let out = args
         .out
@@ -97,6 +119,23 @@ pub fn eval_images(args: &EvalImagesArgs) -> Result<()> {
             seed: args.seed,
             ..KidOptions::default()
         },
+        refine: args.refine.settings(),
+        generated: (args.diffusion_steps > 0).then(|| GeneratedPoses {
+            train: npr_diffusion::TrainOptions {
+                config: DiffusionConfig {
+                    standardization: Standardization::suited(args.sampling == SamplingFrame::Rest),
+                    ..DiffusionConfig::small()
+                },
+                steps: args.diffusion_steps,
+                seed: args.seed,
+                ..npr_diffusion::TrainOptions::small()
+            },
+            sample: SampleOptions {
+                sampler,
+                seed: args.seed,
+                ..SampleOptions::default()
+            },
+        }),
     };
     std::fs::write(
         out.join("protocol.json"),

@@ -142,6 +142,29 @@ impl PoseModel {
         Ok(diffusion)
     }
 
+    /// The diffusion model stored in `model_dir/diffusion/` when it was trained with `options`
+    /// on `poses` (bit for bit), so a protocol can reuse it; `None` when there is none or it
+    /// was trained otherwise.
+    pub fn stored_diffusion(
+        &self,
+        model_dir: &Path,
+        poses: &[TriMesh],
+        options: &TrainOptions,
+        device: &Device,
+    ) -> Result<Option<LatentDiffusion>> {
+        let dir = Self::diffusion_dir(model_dir);
+        let (train_path, latents_path) = (dir.join(TRAIN_FILE), dir.join(LATENTS_INFO));
+        if !train_path.is_file() || !latents_path.is_file() {
+            return Ok(None);
+        }
+        let trained: TrainInfo = read_json(&train_path)?;
+        let latents: LatentsInfo = read_json(&latents_path)?;
+        if trained.options != *options || latents.poses != poses_fingerprint(poses) {
+            return Ok(None);
+        }
+        self.load_diffusion(model_dir, device).map(Some)
+    }
+
     /// `count` latents sampled from `diffusion` (global codes by this model's g), ready for
     /// [`PoseModel::decode`] on any target.
     pub fn generate(
@@ -287,6 +310,19 @@ mod tests {
         assert!(stored.join("loss-log.jsonl").is_file() && stored.join(LATENTS_FILE).is_file());
         assert!(!stored.join("checkpoint").exists());
         let diffusion = model.load_diffusion(dir.path(), &Device::Cpu).unwrap();
+        // Reused only for the same options and the same poses.
+        let reused = |poses: &[TriMesh], options: &TrainOptions| {
+            model
+                .stored_diffusion(dir.path(), poses, options, &Device::Cpu)
+                .unwrap()
+                .is_some()
+        };
+        let longer = TrainOptions {
+            steps: 4,
+            ..options
+        };
+        assert!(reused(&poses, &options));
+        assert!(!reused(&poses, &longer) && !reused(&poses[..3], &options));
         let sample = SampleOptions {
             sampler: Sampler::Ddim { steps: 4 },
             ..SampleOptions::default()

@@ -9,6 +9,7 @@ use std::path::Path;
 use npr_data::anny::MacroParams;
 use npr_data::anny::benchmark::{BenchmarkConfig, BenchmarkManifest};
 use npr_data::{PoseSet, TransferSet};
+use npr_diffusion::{DenoiserConfig, DiffusionConfig, Standardization};
 use npr_eval::{ErrorSummary, VertexErrors};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, TriMesh};
@@ -46,6 +47,28 @@ fn training() -> Training {
         seed: 3,
         nets: Some(nets),
         ..Training::default()
+    }
+}
+
+/// 3 steps of batch 2 of a diffusion model with denoisers small enough for these tests.
+fn tiny_diffusion(standardization: Standardization) -> npr_diffusion::TrainOptions {
+    let denoiser = DenoiserConfig {
+        width: 16,
+        depth: 1,
+        heads: 2,
+        mlp_hidden: 16,
+        time_features: 8,
+    };
+    npr_diffusion::TrainOptions {
+        config: DiffusionConfig {
+            keypoint_denoiser: denoiser,
+            feature_denoiser: denoiser,
+            standardization,
+            ..DiffusionConfig::small()
+        },
+        steps: 3,
+        batch: 2,
+        ..npr_diffusion::TrainOptions::small()
     }
 }
 
@@ -371,7 +394,7 @@ fn animal_protocol_splits_held_out_and_training_poses() {
 #[test]
 fn generation_protocol_scores_generated_poses_against_held_out_ones() {
     use candle_core::Device;
-    use npr_diffusion::{DenoiserConfig, DiffusionConfig, SampleOptions, Sampler};
+    use npr_diffusion::{SampleOptions, Sampler};
     use npr_nets::PoseNets;
 
     let source = identity("source", 0.1, 0..5);
@@ -392,23 +415,7 @@ fn generation_protocol_scores_generated_poses_against_held_out_ones() {
     )
     .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let denoiser = DenoiserConfig {
-        width: 16,
-        depth: 1,
-        heads: 2,
-        mlp_hidden: 16,
-        time_features: 8,
-    };
-    let options = npr_diffusion::TrainOptions {
-        config: DiffusionConfig {
-            keypoint_denoiser: denoiser,
-            feature_denoiser: denoiser,
-            ..DiffusionConfig::small()
-        },
-        steps: 3,
-        batch: 2,
-        ..npr_diffusion::TrainOptions::small()
-    };
+    let options = tiny_diffusion(Standardization::PerChannel);
     model
         .train_diffusion(
             dir.path(),
@@ -512,8 +519,9 @@ fn quadrant_colours(image: &npr_render::Image) -> Vec<f32> {
 #[test]
 fn image_protocol_scores_renders_of_transfers_between_identities() {
     use npr_data::animals::AnimalIdentity;
+    use npr_diffusion::{SampleOptions, Sampler};
     use npr_eval::{FeatureStats, KidOptions, frechet_distance};
-    use npr_pipeline::protocol::{ImageFeatures, ImageProtocol, image_protocol};
+    use npr_pipeline::protocol::{GeneratedPoses, ImageFeatures, ImageProtocol, image_protocol};
     use npr_render::{EvalProtocol, Orientation};
 
     // "horse" → "elephant" has pose-wise references (the same poses), "wolf" does not.
@@ -546,6 +554,19 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
             subset_size: 8,
             seed: 1,
         },
+        refine: Some(RefineSettings {
+            steps: 2,
+            lr: None,
+            weights: None,
+        }),
+        generated: Some(GeneratedPoses {
+            // g samples at rest (`training()`).
+            train: tiny_diffusion(Standardization::suited(true)),
+            sample: SampleOptions {
+                sampler: Sampler::Ddim { steps: 4 },
+                ..SampleOptions::default()
+            },
+        }),
     };
     let dir = tempfile::tempdir().unwrap();
     let mut heard = Heard::default();
@@ -574,15 +595,36 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
             ("vertex", "elephant"),
             ("vertex", "wolf"),
             ("jacobian", "elephant"),
+            ("jacobian + α", "elephant"),
             ("jacobian", "wolf"),
+            ("jacobian + α", "wolf"),
+            // Generated poses go onto the source's own template too, first.
+            ("generated", "horse"),
+            ("generated", "elephant"),
+            ("generated", "wolf"),
         ]
     );
     for c in &report.cells {
         assert_eq!(c.images, 2 * views, "{} {}", c.method, c.target);
         assert!((0.0..=1.0).contains(&c.accuracy));
-        let pose_wise = c.target == "elephant" && c.method != "no transfer";
+        assert!(
+            c.fid.is_finite() && c.fid >= 0.0,
+            "{} {}",
+            c.method,
+            c.target
+        );
+        let pose_wise =
+            c.target == "elephant" && !matches!(c.method.as_str(), "no transfer" | "generated");
         assert_eq!(c.pmd.map(|p| p.count), pose_wise.then_some(2));
     }
+    // α starts as the identity and moves only a little in 2 steps: close to the plain
+    // transfers, but fitted (not the same cell).
+    let (plain, refined) = (&report.cells[4], &report.cells[5]);
+    let (p, r) = (plain.pmd.unwrap().pmd, refined.pmd.unwrap().pmd);
+    assert!(p != r && (p - r).abs() < 0.05 * p, "{p} {r}");
+    // One diffusion training of 3 steps and one α fit of 2 steps per target were counted.
+    assert_eq!(heard.counts.iter().filter(|&&c| c == 3).count(), 1);
+    assert_eq!(heard.counts.iter().filter(|&&c| c == 2).count(), 2);
     // The no-transfer FID onto the elephant, computed here: its template's renders, once per
     // transferred pose, against the renders of all its variations.
     let elephant = &identities[1].poses;
@@ -601,8 +643,24 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
     )
     .unwrap();
     assert!((report.cells[0].fid - expected).abs() <= 1e-9 * expected.max(1.0));
-    assert_eq!(report.transfer_sheets.len(), 2);
-    assert_eq!(report.transfer_sheets[1].0, "horse-jacobian");
+    let sheets: Vec<&str> = report
+        .transfer_sheets
+        .iter()
+        .map(|(n, _)| n.as_str())
+        .collect();
+    assert_eq!(
+        sheets,
+        [
+            "horse-vertex",
+            "horse-jacobian",
+            "horse-jacobian-refined",
+            "horse-generated"
+        ]
+    );
+    // The generated sheet: a row per identity, the front view of each generated pose.
+    let generated = &report.transfer_sheets[3].1;
+    assert_eq!(generated.height(), 4 + 3 * (32 + 4));
+    assert_eq!(generated.width(), 4 + 2 * (32 + 4));
 
     let table = report.table(&protocol);
     assert!(table.contains("| no transfer | 2 | "), "{table}");
@@ -622,7 +680,15 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
             .iter()
             .any(|n| n.starts_with("classifier: reusing"))
     );
+    assert!(
+        again
+            .notes
+            .iter()
+            .any(|n| n == "horse: reusing its diffusion model")
+    );
+    // Nothing trained or fitted again.
     assert_eq!(again.steps, 0);
+    assert!(again.counts.is_empty(), "{:?}", again.counts);
     assert_eq!(second.cells, report.cells);
     assert!(
         heard

@@ -37,8 +37,8 @@ pub use generation::{
     GenerationProtocol, GenerationReport, GenerationRow, Memorization, generation_protocol,
 };
 pub use images::{
-    Cell, IdentityBounds, ImageFeatures, ImageProtocol, ImageReport, Timings, held_out,
-    image_protocol, pose_wise, spaced,
+    Cell, GeneratedPoses, IdentityBounds, ImageFeatures, ImageProtocol, ImageReport, Timings,
+    held_out, image_protocol, pose_wise, spaced,
 };
 pub use refine::{RefineSettings, fit_or_reuse};
 
