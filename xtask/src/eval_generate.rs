@@ -45,6 +45,9 @@ pub struct EvalGenerateArgs {
     /// DDIM steps.
     #[arg(long, default_value_t = 50)]
     steps: usize,
+    /// The bound on the predicted clean sample at every step, in standardized units.
+    #[arg(long, default_value_t = npr_diffusion::CLEAN_CLIP)]
+    clip: f64,
     /// Seed of the sampler and of the floor's Gaussian.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -104,6 +107,7 @@ pub fn eval_generate(args: &EvalGenerateArgs) -> Result<()> {
         sample: SampleOptions {
             sampler,
             seed: args.seed,
+            clip: args.clip,
             ..SampleOptions::default()
         },
     };

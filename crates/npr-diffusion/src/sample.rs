@@ -13,7 +13,7 @@ use crate::{DiffusionError, LatentDiffusion, Result};
 /// How the reverse process runs.
 ///
 /// Both samplers read the clean sample `x̂_0` and the noise `ε̂` off the network's output
-/// ([`crate::Prediction::estimates`]) and clamp `x̂_0` to ±[`CLEAN_CLIP`] standardized units
+/// ([`crate::Prediction::estimates`]) and clamp `x̂_0` to ±[`SampleOptions::clip`] standardized units
 /// before stepping (the original DDPM code's `clip_denoised`); DDIM steps with the network's
 /// `ε̂`. With the paper's schedule `√ᾱ_t` is about 3e-6 at `T`, so a noise prediction's error
 /// reaches `x̂_0` multiplied by up to 3e5 ([`crate::Prediction::Noise`]). Measured without the
@@ -34,12 +34,12 @@ pub enum Sampler {
     },
 }
 
-/// The bound on the predicted clean sample, in standardized units (per-channel standard
+/// The default bound on the predicted clean sample, in standardized units (per-channel standard
 /// deviations of the training latents).
 pub const CLEAN_CLIP: f64 = 5.0;
 
 /// How to sample.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SampleOptions {
     /// DDPM or DDIM.
     pub sampler: Sampler,
@@ -49,6 +49,9 @@ pub struct SampleOptions {
     /// Samples denoised together (memory against speed; the result does not depend on it up
     /// to float round-off of the batched products).
     pub batch: usize,
+    /// The bound on the predicted clean sample `x̂_0` at every step, in standardized units
+    /// (default [`CLEAN_CLIP`]).
+    pub clip: f64,
 }
 
 impl Default for SampleOptions {
@@ -57,6 +60,7 @@ impl Default for SampleOptions {
             sampler: Sampler::Ddpm,
             seed: 0,
             batch: 64,
+            clip: CLEAN_CLIP,
         }
     }
 }
@@ -147,6 +151,15 @@ impl LatentDiffusion {
         options: &SampleOptions,
         mut progress: impl FnMut(Stage, usize, usize),
     ) -> Result<(Tensor, Tensor)> {
+        if options.clip.is_nan() || options.clip <= 0.0 {
+            return Err(DiffusionError::option(
+                "clip",
+                format!(
+                    "{}: the bound on x̂_0 must be positive (default {CLEAN_CLIP})",
+                    options.clip
+                ),
+            ));
+        }
         let shape = self.shape();
         let mut rngs: Vec<ChaCha8Rng> = samples
             .map(|i| {
@@ -158,14 +171,14 @@ impl LatentDiffusion {
         let z = self.reverse(
             &mut rngs,
             3,
-            options.sampler,
+            options,
             |x, t| self.keypoint_noise(x, t),
             |s, n| progress(Stage::Keypoints, s, n),
         )?;
         let h = self.reverse(
             &mut rngs,
             shape.dim,
-            options.sampler,
+            options,
             |x, t| self.feature_noise(x, &z, t),
             |s, n| progress(Stage::Features, s, n),
         )?;
@@ -178,11 +191,11 @@ impl LatentDiffusion {
         &self,
         rngs: &mut [ChaCha8Rng],
         channels: usize,
-        sampler: Sampler,
+        options: &SampleOptions,
         predict: impl Fn(&Tensor, &[usize]) -> Result<Tensor>,
         mut progress: impl FnMut(usize, usize),
     ) -> Result<Tensor> {
-        let schedule = self.schedule();
+        let (schedule, sampler) = (self.schedule(), options.sampler);
         let timesteps: Vec<usize> = match sampler {
             Sampler::Ddpm => (0..schedule.steps()).rev().collect(),
             Sampler::Ddim { steps } => schedule.ddim_timesteps(steps)?,
@@ -193,7 +206,7 @@ impl LatentDiffusion {
         for (j, &i) in timesteps.iter().enumerate() {
             let out = predict(&x, &vec![i; b])?;
             let (clean, eps) = self.config().prediction.estimates(schedule, i, &x, &out)?;
-            let clean = clean.clamp(-CLEAN_CLIP, CLEAN_CLIP)?;
+            let clean = clean.clamp(-options.clip, options.clip)?;
             let next = match sampler {
                 Sampler::Ddpm => {
                     let (c0, ct, var) = schedule.posterior(i);

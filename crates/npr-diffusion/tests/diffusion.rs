@@ -242,6 +242,7 @@ fn sampling_is_reproducible_and_stored_models_sample_the_same() {
         sampler: Sampler::Ddim { steps: 20 },
         seed: 3,
         batch: 4,
+        ..SampleOptions::default()
     };
     let a = trained.model.sample(6, &options, &g, |_| {}).unwrap();
     let b = trained.model.sample(6, &options, &g, |_| {}).unwrap();
@@ -264,6 +265,46 @@ fn sampling_is_reproducible_and_stored_models_sample_the_same() {
         LatentDiffusion::load(&dir.path().join("missing"), &Device::Cpu),
         Err(DiffusionError::BadCheckpoint { .. })
     ));
+}
+
+/// Both samplers end on the clamped clean estimate, so `clip` bounds every standardized value
+/// of the samples; a bound that is not positive is refused by name.
+#[test]
+fn clip_bounds_the_standardized_samples() {
+    let data = two_modes(8, true);
+    let trained = train(&data, tiny_options(20), None, |_| {}).unwrap();
+    for sampler in [Sampler::Ddim { steps: 10 }, Sampler::Ddpm] {
+        let options = SampleOptions {
+            sampler,
+            clip: 0.25,
+            ..SampleOptions::default()
+        };
+        let (z, h) = trained
+            .model
+            .sample_standardized(0..3, &options, |_, _, _| {})
+            .unwrap();
+        for t in [z, h] {
+            let max = t.abs().unwrap().flatten_all().unwrap().max(0).unwrap();
+            let max = max.to_scalar::<f32>().unwrap();
+            assert!(max <= 0.25 + 1e-6, "{sampler:?}: {max}");
+        }
+    }
+    for clip in [0.0, -1.0, f64::NAN] {
+        let options = SampleOptions {
+            clip,
+            ..SampleOptions::default()
+        };
+        match trained
+            .model
+            .sample_standardized(0..1, &options, |_, _, _| {})
+        {
+            Err(DiffusionError::InvalidOption { field, .. }) => assert_eq!(field, "clip"),
+            r => panic!(
+                "clip {clip}: expected InvalidOption, got {:?}",
+                r.map(|_| ())
+            ),
+        }
+    }
 }
 
 /// A run killed after step 25 with checkpoints every 10 resumes from step 20 and ends with the

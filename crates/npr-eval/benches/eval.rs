@@ -1,10 +1,10 @@
-//! PMD of a 100k-vertex mesh pair and flip counts of an 85k-face pose (the evaluation loops run
-//! both per transferred pose).
+//! PMD of a 100k-vertex mesh pair, flip counts and self-intersections of an 85k-face pose (the
+//! evaluation loops run them per transferred pose).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use npr_eval::{FlipCounter, VertexErrors, flipped_faces};
+use npr_eval::{FlipCounter, VertexErrors, flipped_faces, self_intersections};
 use npr_geom::DVec3;
 use npr_geom::primitives::torus;
 
@@ -45,6 +45,11 @@ fn flips(c: &mut Criterion) {
     });
     c.bench_function("flipped_faces_85k_faces_with_setup", |bench| {
         bench.iter(|| flipped_faces(&template, black_box(&posed)).unwrap())
+    });
+    // The same 85k faces with the tube's jitter: the broad phase's cells are full, few pairs
+    // cross (the elephant's size).
+    c.bench_function("self_intersections_85k_faces", |bench| {
+        bench.iter(|| self_intersections(black_box(&posed)))
     });
 }
 

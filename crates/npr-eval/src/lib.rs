@@ -13,7 +13,8 @@
 //!   template — faces inverted relative to their neighbourhood's best rotation (fold-overs; the
 //!   primary count) and faces whose normal points against the template's after the best global
 //!   rigid alignment — with [`FlipSummary`] to aggregate them.
-//!
+//! - [`self_intersections`]: face pairs of one mesh that share no vertex and cross (a limb
+//!   through the torso, an ear folded into the head), which no per-face count sees.
 //! - [`set_scores`] ([`SetScores`]: COV, MMD, 1-NNA) of generated meshes against references,
 //!   PMD as the distance, and [`edge_distortion`] of meshes against their template.
 //! - [`fid`] and [`kid`]: the Fréchet and kernel inception distances between two sets of image
@@ -46,6 +47,7 @@ mod fid;
 mod flips;
 mod kid;
 mod pmd;
+mod self_intersections;
 mod set_scores;
 mod summary;
 
@@ -55,5 +57,6 @@ pub use fid::{FeatureStats, fid, frechet_distance};
 pub use flips::{FlipCounter, FlipCounts, FlipReport, flipped_faces};
 pub use kid::{Kid, KidOptions, kid};
 pub use pmd::{VertexErrors, bbox_centred, pmd};
+pub use self_intersections::{SelfIntersections, self_intersections, triangles_intersect};
 pub use set_scores::{SetScores, edge_distortion, set_scores};
 pub use summary::{ErrorSummary, FlipSummary};

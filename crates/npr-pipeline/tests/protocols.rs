@@ -358,6 +358,8 @@ fn animal_protocol_splits_held_out_and_training_poses() {
     assert!((o.seen[1].pmd - floors[0].pmd).abs() <= 1e-12 * floors[0].pmd);
     assert!((o.held_out[1].pmd - floors[1].pmd).abs() <= 1e-12 * floors[1].pmd);
     assert_eq!(o.flips[0].meshes + o.flips[1].meshes, 6);
+    // The references are gently posed tori: no face crosses another.
+    assert_eq!([o.crossings[0][1], o.crossings[1][1]], [0, 0]);
     assert!(report.refined.is_some());
 
     let table = animal_table(std::slice::from_ref(&report));
@@ -464,9 +466,12 @@ fn generation_protocol_scores_generated_poses_against_held_out_ones() {
             // The references against themselves: all covered, matched at 0, copies.
             assert_eq!((s.coverage, s.mmd, s.nna), (1.0, 0.0, 0.0));
             assert!(r.edge_distortion > 0.0, "posed, so edges change");
+            // Gently posed tori: nothing passes through anything.
+            assert_eq!((r.self_intersecting, r.crossing_pairs), (0.0, 0.0));
         } else {
             assert!(s.mmd > 0.0);
         }
+        assert!((0.0..=1.0).contains(&r.self_intersecting) && r.crossing_pairs >= 0.0);
     }
     // The training latents' leave-one-out distance is to another pose, never 0.
     let m = report.memorization;

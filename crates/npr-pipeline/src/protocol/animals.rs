@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use npr_data::{DataPaths, EvalPoses, PoseSet, TransferSet, sumner};
-use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
+use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors, self_intersections};
 use npr_geom::TriMesh;
 use npr_refine::{FitOptions, Refinement};
 
@@ -119,6 +119,9 @@ pub struct AnimalOutcome {
     pub held_out: [ErrorSummary; 2],
     /// Inverted faces of the seen and of the held-out transfers.
     pub flips: [FlipSummary; 2],
+    /// Crossing face pairs ([`self_intersections`]) of the seen and of the held-out transfers,
+    /// `[transfers, references]`: an ear pushed into the head, which no face count sees.
+    pub crossings: [[usize; 2]; 2],
     /// Every transfer.
     pub transfers: Vec<TriMesh>,
 }
@@ -220,6 +223,7 @@ fn transfer_all(
         seen: Default::default(),
         held_out: Default::default(),
         flips: Default::default(),
+        crossings: [[0; 2]; 2],
         transfers: Vec::new(),
     };
     for (i, pose) in set.source_poses().iter().enumerate() {
@@ -230,12 +234,14 @@ fn transfer_all(
         };
         let result = model.decode(&latent, t.target())?;
         let reference = &t.references()[i];
-        let (group, flips) = if held_out[i] {
-            (&mut out.held_out, &mut out.flips[1])
+        let (group, flips, crossings) = if held_out[i] {
+            (&mut out.held_out, &mut out.flips[1], &mut out.crossings[1])
         } else {
-            (&mut out.seen, &mut out.flips[0])
+            (&mut out.seen, &mut out.flips[0], &mut out.crossings[0])
         };
         flips.push(&counter.report(&result)?);
+        crossings[0] += self_intersections(&result).pairs;
+        crossings[1] += self_intersections(reference).pairs;
         group[0].push(&VertexErrors::between(&result, reference)?);
         group[1].push(&VertexErrors::between(
             t.target().prepared().mesh(),
@@ -257,13 +263,14 @@ impl AnimalReport {
         let mut s = String::new();
         for (method, o) in [("", Some(&self.outcome)), (" + α", self.refined.as_ref())] {
             let Some(o) = o else { continue };
-            for (what, [tr, floor], flips) in [
-                ("held-out", &o.held_out, &o.flips[1]),
-                ("training", &o.seen, &o.flips[0]),
+            for (what, [tr, floor], flips, crossings) in [
+                ("held-out", &o.held_out, &o.flips[1], o.crossings[1]),
+                ("training", &o.seen, &o.flips[0], o.crossings[0]),
             ] {
+                let per_pose = |c: usize| c as f64 / tr.count.max(1) as f64;
                 let _ = writeln!(
                     s,
-                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({}, {:.1} per pose) |",
+                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({}, {:.1} per pose) | {:.1} ({:.1}) |",
                     self.name,
                     tr.count,
                     tr.pmd * 1e3,
@@ -272,7 +279,9 @@ impl AnimalReport {
                     tr.max_distance * 1e2,
                     flips.total.inverted_fraction() * 100.0,
                     flips.total.inverted,
-                    flips.total.inverted as f64 / tr.count as f64
+                    flips.total.inverted as f64 / tr.count as f64,
+                    per_pose(crossings[0]),
+                    per_pose(crossings[1])
                 );
             }
         }
@@ -349,7 +358,7 @@ impl AnimalReport {
 /// The animal table of `reports`: a header, each pair's rows, then the α fit lines.
 pub fn animal_table(reports: &[AnimalReport]) -> String {
     let mut s = String::from(
-        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) | crossing face pairs per pose (references) |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in reports {
         s.push_str(&r.table_rows());

@@ -14,7 +14,7 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use npr_data::TransferSet;
 use npr_diffusion::{LatentDiffusion, SampleOptions};
-use npr_eval::{SetScores, edge_distortion, set_scores};
+use npr_eval::{SetScores, edge_distortion, self_intersections, set_scores};
 use npr_geom::TriMesh;
 use npr_nets::PoseLatent;
 use rand::SeedableRng;
@@ -59,6 +59,11 @@ pub struct GenerationRow {
     pub scores: SetScores,
     /// Mean relative edge-length change against the template at rest.
     pub edge_distortion: f64,
+    /// Share of the meshes with at least one pair of crossing faces ([`self_intersections`]:
+    /// a limb through the body).
+    pub self_intersecting: f64,
+    /// Crossing face pairs per mesh, on average.
+    pub crossing_pairs: f64,
 }
 
 /// The generation protocol's outcome.
@@ -171,11 +176,16 @@ pub fn generation_protocol(
         }
         sets.push(("held-out references", references.clone()));
         for (what, meshes) in &sets {
+            let crossings: Vec<usize> =
+                meshes.iter().map(|m| self_intersections(m).pairs).collect();
+            let n = meshes.len().max(1) as f64;
             rows.push(GenerationRow {
                 target: target.name().to_owned(),
                 poses: (*what).to_owned(),
                 scores: set_scores(meshes, references)?,
                 edge_distortion: edge_distortion(meshes, rest),
+                self_intersecting: crossings.iter().filter(|&&c| c > 0).count() as f64 / n,
+                crossing_pairs: crossings.iter().sum::<usize>() as f64 / n,
             });
         }
         let shown = if ceiling.is_some() { 16 } else { 8 };
@@ -202,7 +212,8 @@ pub fn generation_protocol(
 }
 
 impl GenerationReport {
-    /// The memorization line and the markdown table of COV, MMD, 1-NNA and edge distortion.
+    /// The memorization line and the markdown table of COV, MMD, 1-NNA, edge distortion and
+    /// self-intersections.
     pub fn table(&self) -> String {
         let m = &self.memorization;
         let mut s = format!(
@@ -212,19 +223,22 @@ impl GenerationReport {
             m.generated, m.floor, m.held_out, m.training
         );
         s.push_str(
-            "| target | poses | COV (%) | MMD (PMD ×10⁻³) | 1-NNA (%) | edge distortion (%) |\n\
-             | --- | --- | --- | --- | --- | --- |\n",
+            "| target | poses | COV (%) | MMD (PMD ×10⁻³) | 1-NNA (%) | edge distortion (%) | \
+             self-intersecting meshes (%) | crossing face pairs per mesh |\n\
+             | --- | --- | --- | --- | --- | --- | --- | --- |\n",
         );
         for r in &self.rows {
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.1} | {:.3} | {:.1} | {:.2} |",
+                "| {} | {} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.1} |",
                 r.target,
                 r.poses,
                 r.scores.coverage * 100.0,
                 r.scores.mmd * 1e3,
                 r.scores.nna * 100.0,
-                r.edge_distortion * 100.0
+                r.edge_distortion * 100.0,
+                r.self_intersecting * 100.0,
+                r.crossing_pairs
             );
         }
         s
