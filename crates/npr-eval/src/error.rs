@@ -38,8 +38,9 @@ pub enum EvalError {
     /// A pose whose vertex count, face count or face list differs from its template's.
     #[error(
         "{posed} cannot be compared face by face with its template {template}: {detail}; count \
-         flipped faces on a pose of the template it was transferred onto (same vertex order and \
-         face list, for example built with TriMesh::with_positions on the template)"
+         flipped faces or new self-intersections on a pose of the template it was transferred \
+         onto (same vertex order and face list, for example built with TriMesh::with_positions on \
+         the template)"
     )]
     Connectivity {
         /// Name of the pose.

@@ -14,7 +14,8 @@
 //!   primary count) and faces whose normal points against the template's after the best global
 //!   rigid alignment — with [`FlipSummary`] to aggregate them.
 //! - [`self_intersections`]: face pairs of one mesh that share no vertex and cross (a limb
-//!   through the torso, an ear folded into the head), which no per-face count sees.
+//!   through the torso, an ear folded into the head), which no per-face count sees, and
+//!   [`new_self_intersections`], those of a pose that its template at rest does not have.
 //! - [`set_scores`] ([`SetScores`]: COV, MMD, 1-NNA) of generated meshes against references,
 //!   PMD as the distance, and [`edge_distortion`] of meshes against their template.
 //! - [`fid`] and [`kid`]: the Fréchet and kernel inception distances between two sets of image
@@ -57,6 +58,8 @@ pub use fid::{FeatureStats, fid, frechet_distance};
 pub use flips::{FlipCounter, FlipCounts, FlipReport, flipped_faces};
 pub use kid::{Kid, KidOptions, kid};
 pub use pmd::{VertexErrors, bbox_centred, pmd};
-pub use self_intersections::{SelfIntersections, self_intersections, triangles_intersect};
+pub use self_intersections::{
+    SelfIntersections, new_self_intersections, self_intersections, triangles_intersect,
+};
 pub use set_scores::{SetScores, edge_distortion, set_scores};
 pub use summary::{ErrorSummary, FlipSummary};

@@ -6,7 +6,10 @@
 //!
 //! Inputs and outputs:
 //! - `V  #V by 3` positions, `F  #F by 3` faces (a [`TriMesh`]);
-//! - [`SelfIntersections`]: the crossing face pairs and the faces in at least one.
+//! - [`SelfIntersections`]: the crossing face pairs and the faces in at least one, of the mesh
+//!   ([`self_intersections`]) or only those that do not cross in its template at rest
+//!   ([`new_self_intersections`]: what the pose did, not the modeller; real meshes often cross
+//!   at rest, in the mouth, the eyes, between fingers).
 //!
 //! Pairs that share a vertex are never tested: they meet at that vertex by construction, and a
 //! fold between neighbours is what the flip counts are for. The narrow phase is the interval
@@ -15,11 +18,13 @@
 //! broad phase is a uniform grid of cubes the size of the mean face's bounding box, each pair
 //! tested once, in the cell holding the low corner of the overlap of its boxes.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use glam::DVec3;
-use npr_geom::TriMesh;
+use npr_geom::{GeomError, TriMesh};
 use serde::{Deserialize, Serialize};
+
+use crate::{EvalError, Result};
 
 /// Self-intersections of one mesh (or, summed, of many).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -32,9 +37,50 @@ pub struct SelfIntersections {
 
 /// The self-intersections of `mesh` (see the module documentation).
 pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
+    summarize(&crossing_pairs(mesh), mesh.face_count())
+}
+
+/// The self-intersections of `pose` that its `template` (same vertex count and face list) does
+/// not have: the pairs crossing in the pose and not at rest.
+///
+/// Fails with [`EvalError::Connectivity`] when the face lists differ.
+pub fn new_self_intersections(pose: &TriMesh, template: &TriMesh) -> Result<SelfIntersections> {
+    template
+        .check_same_connectivity(pose)
+        .map_err(|e| EvalError::Connectivity {
+            posed: pose.name().into(),
+            template: template.name().into(),
+            detail: match e {
+                GeomError::ConnectivityMismatch { detail, .. } => detail,
+                other => other.to_string(),
+            },
+        })?;
+    let at_rest: HashSet<(u32, u32)> = crossing_pairs(template).into_iter().collect();
+    let new: Vec<(u32, u32)> = crossing_pairs(pose)
+        .into_iter()
+        .filter(|p| !at_rest.contains(p))
+        .collect();
+    Ok(summarize(&new, pose.face_count()))
+}
+
+/// The pairs' count and the faces in at least one, of `faces` faces.
+fn summarize(pairs: &[(u32, u32)], faces: usize) -> SelfIntersections {
+    let mut hit = vec![false; faces];
+    for &(i, j) in pairs {
+        hit[i as usize] = true;
+        hit[j as usize] = true;
+    }
+    SelfIntersections {
+        pairs: pairs.len(),
+        faces: hit.iter().filter(|&&h| h).count(),
+    }
+}
+
+/// The crossing face pairs `(i, j)`, `i < j`, of `mesh`.
+fn crossing_pairs(mesh: &TriMesh) -> Vec<(u32, u32)> {
     let (v, f) = (mesh.positions(), mesh.faces());
     if f.len() < 2 {
-        return SelfIntersections::default();
+        return Vec::new();
     }
     let corners = |i: usize| f[i].map(|c| v[c as usize]);
     let boxes: Vec<(DVec3, DVec3)> = (0..f.len())
@@ -65,8 +111,7 @@ pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
             }
         }
     }
-    let mut hit = vec![false; f.len()];
-    let mut pairs = 0;
+    let mut pairs = Vec::new();
     for (&cell_key, members) in &grid {
         for (n, &i) in members.iter().enumerate() {
             let (i, (lo_i, hi_i)) = (i as usize, boxes[i as usize]);
@@ -80,17 +125,12 @@ pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
                     continue;
                 }
                 if triangles_intersect(corners(i), corners(j)) {
-                    pairs += 1;
-                    hit[i] = true;
-                    hit[j] = true;
+                    pairs.push((i.min(j) as u32, i.max(j) as u32));
                 }
             }
         }
     }
-    SelfIntersections {
-        pairs,
-        faces: hit.iter().filter(|&&h| h).count(),
-    }
+    pairs
 }
 
 /// Whether triangles `a` and `b` share a point (Möller's interval test; coplanar pairs by their
@@ -250,6 +290,17 @@ mod tests {
             "{crossing:?}"
         );
         assert_eq!(self_intersections(&two(3.0)), SelfIntersections::default());
+        // Against the crossing pair at rest, the crossing pose adds nothing and the apart one
+        // nothing either; against the apart pair, the crossing one adds all its pairs.
+        let (crossed, apart) = (two(1.2), two(3.0));
+        let none = SelfIntersections::default();
+        assert_eq!(new_self_intersections(&crossed, &crossed).unwrap(), none);
+        assert_eq!(new_self_intersections(&apart, &crossed).unwrap(), none);
+        assert_eq!(new_self_intersections(&crossed, &apart).unwrap(), crossing);
+        assert!(matches!(
+            new_self_intersections(&t, &crossed),
+            Err(EvalError::Connectivity { .. })
+        ));
     }
 
     /// The grid finds the pairs an all-pairs loop finds, on tori crumpled by large jitter.

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use npr_data::{DataPaths, EvalPoses, PoseSet, TransferSet, sumner};
-use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors, self_intersections};
+use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors, new_self_intersections};
 use npr_geom::TriMesh;
 use npr_refine::{FitOptions, Refinement};
 
@@ -119,8 +119,9 @@ pub struct AnimalOutcome {
     pub held_out: [ErrorSummary; 2],
     /// Inverted faces of the seen and of the held-out transfers.
     pub flips: [FlipSummary; 2],
-    /// Crossing face pairs ([`self_intersections`]) of the seen and of the held-out transfers,
-    /// `[transfers, references]`: an ear pushed into the head, which no face count sees.
+    /// Face pairs crossing in the seen and in the held-out poses but not in the target's
+    /// template at rest ([`new_self_intersections`]), `[transfers, references]`: an ear pushed
+    /// into the head, which no face count sees.
     pub crossings: [[usize; 2]; 2],
     /// Every transfer.
     pub transfers: Vec<TriMesh>,
@@ -240,8 +241,9 @@ fn transfer_all(
             (&mut out.seen, &mut out.flips[0], &mut out.crossings[0])
         };
         flips.push(&counter.report(&result)?);
-        crossings[0] += self_intersections(&result).pairs;
-        crossings[1] += self_intersections(reference).pairs;
+        let rest = t.target().prepared().mesh();
+        crossings[0] += new_self_intersections(&result, rest)?.pairs;
+        crossings[1] += new_self_intersections(reference, rest)?.pairs;
         group[0].push(&VertexErrors::between(&result, reference)?);
         group[1].push(&VertexErrors::between(
             t.target().prepared().mesh(),
@@ -358,7 +360,7 @@ impl AnimalReport {
 /// The animal table of `reports`: a header, each pair's rows, then the α fit lines.
 pub fn animal_table(reports: &[AnimalReport]) -> String {
     let mut s = String::from(
-        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) | crossing face pairs per pose (references) |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) | new crossing face pairs per pose (references) |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in reports {
         s.push_str(&r.table_rows());

@@ -14,7 +14,7 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use npr_data::TransferSet;
 use npr_diffusion::{LatentDiffusion, SampleOptions};
-use npr_eval::{SetScores, edge_distortion, self_intersections, set_scores};
+use npr_eval::{SetScores, edge_distortion, new_self_intersections, set_scores};
 use npr_geom::TriMesh;
 use npr_nets::PoseLatent;
 use rand::SeedableRng;
@@ -59,10 +59,10 @@ pub struct GenerationRow {
     pub scores: SetScores,
     /// Mean relative edge-length change against the template at rest.
     pub edge_distortion: f64,
-    /// Share of the meshes with at least one pair of crossing faces ([`self_intersections`]:
-    /// a limb through the body).
+    /// Share of the meshes with at least one pair of crossing faces that does not cross in the
+    /// template at rest ([`new_self_intersections`]: a limb through the body).
     pub self_intersecting: f64,
-    /// Crossing face pairs per mesh, on average.
+    /// Such face pairs per mesh, on average.
     pub crossing_pairs: f64,
 }
 
@@ -176,8 +176,10 @@ pub fn generation_protocol(
         }
         sets.push(("held-out references", references.clone()));
         for (what, meshes) in &sets {
-            let crossings: Vec<usize> =
-                meshes.iter().map(|m| self_intersections(m).pairs).collect();
+            let crossings: Vec<usize> = meshes
+                .iter()
+                .map(|m| Ok(new_self_intersections(m, rest)?.pairs))
+                .collect::<Result<_>>()?;
             let n = meshes.len().max(1) as f64;
             rows.push(GenerationRow {
                 target: target.name().to_owned(),
@@ -224,7 +226,7 @@ impl GenerationReport {
         );
         s.push_str(
             "| target | poses | COV (%) | MMD (PMD ×10⁻³) | 1-NNA (%) | edge distortion (%) | \
-             self-intersecting meshes (%) | crossing face pairs per mesh |\n\
+             self-intersecting meshes (%) | new crossing face pairs per mesh |\n\
              | --- | --- | --- | --- | --- | --- | --- | --- |\n",
         );
         for r in &self.rows {
