@@ -1,5 +1,7 @@
 //! Errors of npr-eval.
 
+use npr_geom::{GeomError, TriMesh};
+
 /// Why two meshes cannot be compared.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -80,3 +82,17 @@ pub enum EvalError {
 
 /// Result of npr-eval.
 pub type Result<T> = std::result::Result<T, EvalError>;
+
+/// [`EvalError::Connectivity`] unless `posed` has `template`'s vertex count and face list.
+pub(crate) fn check_same_connectivity(posed: &TriMesh, template: &TriMesh) -> Result<()> {
+    template
+        .check_same_connectivity(posed)
+        .map_err(|e| EvalError::Connectivity {
+            posed: posed.name().into(),
+            template: template.name().into(),
+            detail: match e {
+                GeomError::ConnectivityMismatch { detail, .. } => detail,
+                other => other.to_string(),
+            },
+        })
+}

@@ -22,8 +22,8 @@
 //! tangent plane of its neighbourhood).
 
 use glam::DVec3;
+use npr_geom::TriMesh;
 use npr_geom::ops::is_degenerate_triangle;
-use npr_geom::{GeomError, TriMesh};
 use serde::{Deserialize, Serialize};
 
 use crate::align::CrossCovariance;
@@ -215,16 +215,7 @@ impl FlipCounter {
     /// rotation is not unique (only for a pose unrelated to its template).
     pub fn report(&self, posed: &TriMesh) -> Result<FlipReport> {
         let template = &self.template;
-        template
-            .check_same_connectivity(posed)
-            .map_err(|e| EvalError::Connectivity {
-                posed: posed.name().into(),
-                template: template.name().into(),
-                detail: match e {
-                    GeomError::ConnectivityMismatch { detail, .. } => detail,
-                    other => other.to_string(),
-                },
-            })?;
+        crate::error::check_same_connectivity(posed, template)?;
         let (x, y) = (template.positions(), posed.positions());
         let global = {
             let mut h = CrossCovariance::default();

@@ -21,10 +21,10 @@
 use std::collections::{HashMap, HashSet};
 
 use glam::DVec3;
-use npr_geom::{GeomError, TriMesh};
+use npr_geom::TriMesh;
 use serde::{Deserialize, Serialize};
 
-use crate::{EvalError, Result};
+use crate::Result;
 
 /// Self-intersections of one mesh (or, summed, of many).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -43,18 +43,9 @@ pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
 /// The self-intersections of `pose` that its `template` (same vertex count and face list) does
 /// not have: the pairs crossing in the pose and not at rest.
 ///
-/// Fails with [`EvalError::Connectivity`] when the face lists differ.
+/// Fails with [`crate::EvalError::Connectivity`] when the face lists differ.
 pub fn new_self_intersections(pose: &TriMesh, template: &TriMesh) -> Result<SelfIntersections> {
-    template
-        .check_same_connectivity(pose)
-        .map_err(|e| EvalError::Connectivity {
-            posed: pose.name().into(),
-            template: template.name().into(),
-            detail: match e {
-                GeomError::ConnectivityMismatch { detail, .. } => detail,
-                other => other.to_string(),
-            },
-        })?;
+    crate::error::check_same_connectivity(pose, template)?;
     let at_rest: HashSet<(u32, u32)> = crossing_pairs(template).into_iter().collect();
     let new: Vec<(u32, u32)> = crossing_pairs(pose)
         .into_iter()
@@ -235,6 +226,7 @@ fn coplanar_overlap(a: [DVec3; 3], b: [DVec3; 3], n: DVec3) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::EvalError;
     use npr_geom::primitives::torus;
     use proptest::prelude::*;
 
