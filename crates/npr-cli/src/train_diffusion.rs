@@ -133,6 +133,15 @@ pub fn train(
     options: TrainOptions,
     resume: Resume,
 ) -> Result<()> {
+    if poses.len() < npr_diffusion::FEW_LATENTS {
+        eprintln!(
+            "warning: {} training poses; below {} a diffusion model learns little more than the \
+             poses themselves and its samples can fall between them (collapsed or torn shapes); \
+             give it more poses of the identity if you have them",
+            poses.len(),
+            npr_diffusion::FEW_LATENTS
+        );
+    }
     let t = Instant::now();
     let bar = ProgressBar::new(options.steps);
     bar.set_style(

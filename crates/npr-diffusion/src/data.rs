@@ -6,6 +6,13 @@ use sha2::{Digest, Sha256};
 
 use crate::{DiffusionError, Result};
 
+/// Below this many training latents a diffusion model learns little more than the latents
+/// themselves, and samples fall into the holes between them: trained on the cat's 7, two of six
+/// samples decoded to collapsed shapes, while the horse's 34 and 44 and the body's 128 gave
+/// poses like the real ones (docs/results.md, "Jacobian + α and generated poses in the table").
+/// The drivers warn below it; nothing refuses.
+pub const FEW_LATENTS: usize = 32;
+
 /// `N` pose latents of one identity stacked for training: keypoints `N by K by 3`, features
 /// `N by K by D` (f32, detached), and the anchors `K by 3` they all share when the extractor
 /// samples at rest (see [`crate::KeypointDiffusion`]).

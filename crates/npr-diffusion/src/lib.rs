@@ -68,7 +68,7 @@ mod train;
 
 pub use block::SetBlock;
 pub use config::{DiffusionConfig, TrainOptions};
-pub use data::LatentSet;
+pub use data::{FEW_LATENTS, LatentSet};
 pub use denoiser::{DenoiserConfig, SetDenoiser};
 pub use error::{DiffusionError, Result};
 pub use model::{DIFFUSION_FORMAT, LatentDiffusion, LatentShape};

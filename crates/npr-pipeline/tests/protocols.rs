@@ -627,6 +627,14 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
     let (plain, refined) = (&report.cells[4], &report.cells[5]);
     let (p, r) = (plain.pmd.unwrap().pmd, refined.pmd.unwrap().pmd);
     assert!(p != r && (p - r).abs() < 0.05 * p, "{p} {r}");
+    // 6 training variations: the protocol says the diffusion model has too few.
+    assert!(
+        heard.notes.iter().any(|n| n
+            .starts_with("horse: training the diffusion model on the latents of 6 poses")
+            && n.contains("fewer than 32")),
+        "{:?}",
+        heard.notes
+    );
     // One diffusion training of 3 steps and one α fit of 2 steps per target were counted.
     assert_eq!(heard.counts.iter().filter(|&&c| c == 3).count(), 1);
     assert_eq!(heard.counts.iter().filter(|&&c| c == 2).count(), 2);

@@ -580,10 +580,18 @@ fn generate(
         None => {
             let t = Instant::now();
             on_event(ProtocolEvent::Note(&format!(
-                "{}: training the diffusion model on the latents of {} poses, {} steps",
+                "{}: training the diffusion model on the latents of {} poses, {} steps{}",
                 trained.poses.name(),
                 poses.len(),
-                generated.train.steps
+                generated.train.steps,
+                if poses.len() < npr_diffusion::FEW_LATENTS {
+                    format!(
+                        " (fewer than {}: its samples can fall between the poses)",
+                        npr_diffusion::FEW_LATENTS
+                    )
+                } else {
+                    String::new()
+                }
             )));
             on_event(ProtocolEvent::CountStarted {
                 total: generated.train.steps,
