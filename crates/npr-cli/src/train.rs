@@ -242,13 +242,14 @@ fn report_eval(line: &npr_pipeline::LogLine) {
         for t in &eval.targets {
             println!(
                 "  → {:<12} transfer {:.4}  (no transfer {:.4}; mean vertex distance {:.4} vs \
-                 {:.4} ×10⁻²; inverted faces {:.3} %)",
+                 {:.4} ×10⁻²; inverted faces {:.3} %; new crossing face pairs {:.1} per pose)",
                 t.name,
                 t.transfer.pmd * 1e3,
                 t.no_transfer.pmd * 1e3,
                 t.transfer.mean_distance * 1e2,
                 t.no_transfer.mean_distance * 1e2,
-                t.flips.total.inverted_fraction() * 1e2
+                t.flips.total.inverted_fraction() * 1e2,
+                t.crossings as f64 / t.transfer.count.max(1) as f64
             );
         }
     }

@@ -59,7 +59,8 @@ pub use flips::{FlipCounter, FlipCounts, FlipReport, flipped_faces};
 pub use kid::{Kid, KidOptions, kid};
 pub use pmd::{VertexErrors, bbox_centred, pmd};
 pub use self_intersections::{
-    SelfIntersections, new_self_intersections, self_intersections, triangles_intersect,
+    SelfIntersectionCounter, SelfIntersections, new_self_intersections, self_intersections,
+    triangles_intersect,
 };
 pub use set_scores::{SetScores, edge_distortion, set_scores};
 pub use summary::{ErrorSummary, FlipSummary};

@@ -41,17 +41,40 @@ pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
 }
 
 /// The self-intersections of `pose` that its `template` (same vertex count and face list) does
-/// not have: the pairs crossing in the pose and not at rest.
+/// not have: the pairs crossing in the pose and not at rest. For many poses of one template,
+/// [`SelfIntersectionCounter`] finds the template's pairs once.
 ///
 /// Fails with [`crate::EvalError::Connectivity`] when the face lists differ.
 pub fn new_self_intersections(pose: &TriMesh, template: &TriMesh) -> Result<SelfIntersections> {
-    crate::error::check_same_connectivity(pose, template)?;
-    let at_rest: HashSet<(u32, u32)> = crossing_pairs(template).into_iter().collect();
-    let new: Vec<(u32, u32)> = crossing_pairs(pose)
-        .into_iter()
-        .filter(|p| !at_rest.contains(p))
-        .collect();
-    Ok(summarize(&new, pose.face_count()))
+    SelfIntersectionCounter::new(template).count(pose)
+}
+
+/// [`new_self_intersections`] against one template, its crossing pairs at rest found once.
+#[derive(Clone, Debug)]
+pub struct SelfIntersectionCounter {
+    template: TriMesh,
+    at_rest: HashSet<(u32, u32)>,
+}
+
+impl SelfIntersectionCounter {
+    /// The counter of `template`'s poses.
+    pub fn new(template: &TriMesh) -> Self {
+        Self {
+            template: template.clone(),
+            at_rest: crossing_pairs(template).into_iter().collect(),
+        }
+    }
+
+    /// The pairs crossing in `pose` (the template's vertex count and face list) and not at
+    /// rest. Fails with [`crate::EvalError::Connectivity`] when the face lists differ.
+    pub fn count(&self, pose: &TriMesh) -> Result<SelfIntersections> {
+        crate::error::check_same_connectivity(pose, &self.template)?;
+        let new: Vec<(u32, u32)> = crossing_pairs(pose)
+            .into_iter()
+            .filter(|p| !self.at_rest.contains(p))
+            .collect();
+        Ok(summarize(&new, pose.face_count()))
+    }
 }
 
 /// The pairs' count and the faces in at least one, of `faces` faces.

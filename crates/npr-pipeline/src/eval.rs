@@ -1,7 +1,7 @@
 //! Evaluation of a model on held-out source poses and on target identities with references.
 
 use npr_data::{EvalPoses, PoseSet};
-use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors};
+use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, SelfIntersectionCounter, VertexErrors};
 use npr_geom::TriMesh;
 use npr_refine::Refinement;
 use serde::{Deserialize, Serialize};
@@ -14,6 +14,7 @@ pub struct EvalTarget {
     target: TargetTemplate,
     references: Vec<TriMesh>,
     flips: FlipCounter,
+    crossings: SelfIntersectionCounter,
 }
 
 impl EvalTarget {
@@ -64,6 +65,7 @@ impl EvalSet {
                     .collect::<Result<_>>()?;
                 Ok(EvalTarget {
                     flips: FlipCounter::new(prepared.mesh()),
+                    crossings: SelfIntersectionCounter::new(prepared.mesh()),
                     target: TargetTemplate::from_prepared(prepared, model.variant())?,
                     references,
                 })
@@ -126,6 +128,7 @@ impl EvalSet {
                 transfer: ErrorSummary::default(),
                 no_transfer: ErrorSummary::default(),
                 flips: FlipSummary::default(),
+                crossings: 0,
             })
             .collect();
         for (i, pose) in self.source_poses.iter().enumerate() {
@@ -144,6 +147,7 @@ impl EvalSet {
                     .transfer
                     .push(&VertexErrors::between(&predicted, reference)?);
                 report.flips.push(&t.flips.report(&predicted)?);
+                report.crossings += t.crossings.count(&predicted)?.pairs;
                 report.no_transfer.push(&VertexErrors::between(
                     t.target.prepared().mesh(),
                     reference,
@@ -189,6 +193,10 @@ pub struct TargetReport {
     /// ([`npr_eval::flipped_faces`]).
     #[serde(default)]
     pub flips: FlipSummary,
+    /// Face pairs of the transferred poses that cross and do not cross in the target template
+    /// at rest, summed over the poses ([`npr_eval::new_self_intersections`]).
+    #[serde(default)]
+    pub crossings: usize,
 }
 
 /// Errors of a model on an [`EvalSet`] (unit-cube frames; PMD in squared unit-cube lengths).

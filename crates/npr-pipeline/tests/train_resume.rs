@@ -116,6 +116,8 @@ fn killed_run_resumes_bit_for_bit() {
             "{:?}",
             t.flips
         );
+        // Nor does any face pass through another.
+        assert_eq!(t.crossings, 0, "{}", t.name);
     }
 
     assert_eq!(

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use npr_data::{DataPaths, EvalPoses, PoseSet, TransferSet, sumner};
-use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, VertexErrors, new_self_intersections};
+use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, SelfIntersectionCounter, VertexErrors};
 use npr_geom::TriMesh;
 use npr_refine::{FitOptions, Refinement};
 
@@ -120,7 +120,7 @@ pub struct AnimalOutcome {
     /// Inverted faces of the seen and of the held-out transfers.
     pub flips: [FlipSummary; 2],
     /// Face pairs crossing in the seen and in the held-out poses but not in the target's
-    /// template at rest ([`new_self_intersections`]), `[transfers, references]`: an ear pushed
+    /// template at rest ([`npr_eval::new_self_intersections`]), `[transfers, references]`: an ear pushed
     /// into the head, which no face count sees.
     pub crossings: [[usize; 2]; 2],
     /// Every transfer.
@@ -219,7 +219,8 @@ fn transfer_all(
     refinement: Option<&Refinement>,
 ) -> Result<AnimalOutcome> {
     let t = &set.targets()[0];
-    let counter = FlipCounter::new(t.target().prepared().mesh());
+    let flip_counter = FlipCounter::new(t.target().prepared().mesh());
+    let counter = SelfIntersectionCounter::new(t.target().prepared().mesh());
     let mut out = AnimalOutcome {
         seen: Default::default(),
         held_out: Default::default(),
@@ -240,10 +241,9 @@ fn transfer_all(
         } else {
             (&mut out.seen, &mut out.flips[0], &mut out.crossings[0])
         };
-        flips.push(&counter.report(&result)?);
-        let rest = t.target().prepared().mesh();
-        crossings[0] += new_self_intersections(&result, rest)?.pairs;
-        crossings[1] += new_self_intersections(reference, rest)?.pairs;
+        flips.push(&flip_counter.report(&result)?);
+        crossings[0] += counter.count(&result)?.pairs;
+        crossings[1] += counter.count(reference)?.pairs;
         group[0].push(&VertexErrors::between(&result, reference)?);
         group[1].push(&VertexErrors::between(
             t.target().prepared().mesh(),

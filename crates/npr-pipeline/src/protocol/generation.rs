@@ -14,7 +14,7 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use npr_data::TransferSet;
 use npr_diffusion::{LatentDiffusion, SampleOptions};
-use npr_eval::{SetScores, edge_distortion, new_self_intersections, set_scores};
+use npr_eval::{SelfIntersectionCounter, SetScores, edge_distortion, set_scores};
 use npr_geom::TriMesh;
 use npr_nets::PoseLatent;
 use rand::SeedableRng;
@@ -60,7 +60,7 @@ pub struct GenerationRow {
     /// Mean relative edge-length change against the template at rest.
     pub edge_distortion: f64,
     /// Share of the meshes with at least one pair of crossing faces that does not cross in the
-    /// template at rest ([`new_self_intersections`]: a limb through the body).
+    /// template at rest ([`npr_eval::new_self_intersections`]: a limb through the body).
     pub self_intersecting: f64,
     /// Such face pairs per mesh, on average.
     pub crossing_pairs: f64,
@@ -167,6 +167,7 @@ pub fn generation_protocol(
             latents.iter().map(|l| model.decode(l, target)).collect()
         };
         let rest = target.prepared().mesh();
+        let counter = SelfIntersectionCounter::new(rest);
         let mut sets = vec![
             ("generated", decode(&generated)?),
             ("Gaussian floor", decode(&floor)?),
@@ -178,7 +179,7 @@ pub fn generation_protocol(
         for (what, meshes) in &sets {
             let crossings: Vec<usize> = meshes
                 .iter()
-                .map(|m| Ok(new_self_intersections(m, rest)?.pairs))
+                .map(|m| Ok(counter.count(m)?.pairs))
                 .collect::<Result<_>>()?;
             let n = meshes.len().max(1) as f64;
             rows.push(GenerationRow {
