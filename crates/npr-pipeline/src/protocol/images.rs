@@ -402,11 +402,47 @@ pub fn image_protocol(
                 .collect::<Result<Vec<_>>>()?;
             let refine = protocol.refine.filter(|_| variant == Variant::Jacobian);
             let (mut sheet_rows, mut refined_rows) = (Vec::new(), Vec::new());
+            // The generated poses, decoded onto each target with the template the transfers
+            // use (one Poisson factorization per target), their cells and sheet rows kept
+            // apart: the source's own template first, then the others in order.
+            let generated = match (&protocol.generated, variant) {
+                (Some(options), Variant::Jacobian) => {
+                    let t = Instant::now();
+                    let latents = generate(&trained, options, shown.len(), protocol, on_event)?;
+                    generation_seconds += t.elapsed().as_secs_f64();
+                    Some(latents)
+                }
+                _ => None,
+            };
+            let (mut generated_cells, mut generated_rows) = (Vec::new(), Vec::new());
+            let mut decode_generated = |target_index: usize,
+                                        template: &TargetTemplate,
+                                        on_event: &mut dyn FnMut(ProtocolEvent<'_>)|
+             -> Result<()> {
+                let Some(latents) = &generated else {
+                    return Ok(());
+                };
+                let on = Destination {
+                    truth: &ground_truth[target_index],
+                    label: target_index,
+                    template,
+                    references: None,
+                };
+                let (cell, images) =
+                    transfers.cell("generated", source, model, latents, &on, on_event)?;
+                generated_cells.push(cell);
+                generated_rows.push(images.iter().step_by(views).take(6).cloned().collect());
+                Ok(())
+            };
+            if generated.is_some() {
+                decode_generated(s, &identity_template(&identities[s], variant)?, on_event)?;
+            }
             for (target_index, (g, target)) in ground_truth.iter().zip(identities).enumerate() {
                 if target_index == s {
                     continue;
                 }
                 let template = identity_template(target, variant)?;
+                decode_generated(target_index, &template, on_event)?;
                 let references: Option<Vec<&TriMesh>> = pose_wise(source, &g.name)
                     .then(|| shown.iter().map(|&i| &target.poses.poses()[i]).collect());
                 let on = Destination {
@@ -447,28 +483,9 @@ pub fn image_protocol(
                 transfer_sheets
                     .push((format!("{source}-{variant}-refined"), sheet(&refined_rows)?));
             }
-            if let (Some(generated), Variant::Jacobian) = (&protocol.generated, variant) {
-                let t = Instant::now();
-                let latents = generate(&trained, generated, shown.len(), protocol, on_event)?;
-                generation_seconds += t.elapsed().as_secs_f64();
-                // The source's own template first: the poses as generated.
-                let mut order: Vec<usize> = (0..identities.len()).filter(|&i| i != s).collect();
-                order.insert(0, s);
-                let mut rows = Vec::new();
-                for target_index in order {
-                    let template = identity_template(&identities[target_index], variant)?;
-                    let on = Destination {
-                        truth: &ground_truth[target_index],
-                        label: target_index,
-                        template: &template,
-                        references: None,
-                    };
-                    let (cell, images) =
-                        transfers.cell("generated", source, model, &latents, &on, on_event)?;
-                    cells.push(cell);
-                    rows.push(images.iter().step_by(views).take(6).cloned().collect());
-                }
-                transfer_sheets.push((format!("{source}-generated"), sheet(&rows)?));
+            if generated.is_some() {
+                cells.append(&mut generated_cells);
+                transfer_sheets.push((format!("{source}-generated"), sheet(&generated_rows)?));
             }
         }
     }
@@ -616,8 +633,8 @@ fn generate(
 /// `identity`'s template as a target of `variant`, named as the identity (so its α is stored
 /// under the identity's name: templates of two identities may carry one file name).
 fn identity_template(identity: &AnimalIdentity, variant: Variant) -> Result<TargetTemplate> {
-    let template = identity.poses.template();
-    let named = template.with_positions(identity.poses.name(), template.positions().to_vec())?;
+    let mut named = identity.poses.template().clone();
+    named.set_name(identity.poses.name());
     TargetTemplate::new(&named, variant)
 }
 
