@@ -8,6 +8,10 @@
 #       threads (this machine's core count) on wall time, then 1 thread on CPU time.
 #   OUT=target/nets-bench  where the results go (emptied first).
 #   Anything else in the environment reaches both sides, e.g. GLIBC_TUNABLES for malloc.
+#   MIMALLOC_PURGE_DELAY defaults to -1 here: the candle bench links mimalloc, and -1 (freed
+#       memory kept, not handed back to the OS) is what `npr` and `xtask` set for themselves
+#       (crates/npr-cli/src/allocator.rs), so the bench times what the binaries run. PyTorch
+#       does not use mimalloc. MIMALLOC_PURGE_DELAY=1000 gives mimalloc v3's own default.
 # For every pass and every (configuration, mesh) pair it runs the candle criterion bench
 # (`cargo bench -p npr-nets --bench nets`, built once, filtered to that pair, saved as criterion
 # baseline t<threads>-<clock>) and then scripts/bench/nets_torch.py on the same pair, so both
@@ -18,6 +22,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 root=$PWD
+export MIMALLOC_PURGE_DELAY="${MIMALLOC_PURGE_DELAY:--1}"
 venv=scripts/bench/.venv-torch
 if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"

@@ -47,11 +47,11 @@ from torch import nn
 
 DEFAULT = dict(
     extractor=dict(
-        tokens="Faces", max_input_tokens=None, token_width=120, latent_dim=256, k_input=10,
+        max_input_tokens=None, token_width=120, latent_dim=256, k_input=10,
         k_down=16, k_block=16, mid_points=500, keypoints=100, full_attention_blocks=3, heads=4,
         norm="Layer", pooling="Attentive",
     ),
-    applier=dict(output="Jacobians", latent_dim=256, width=200, k=7, head_width=128, head_blocks=5),
+    applier=dict(latent_dim=256, width=200, k=7, head_width=128, head_blocks=5),
 )
 SMALL = dict(
     extractor=dict(DEFAULT["extractor"], max_input_tokens=1500, token_width=32, latent_dim=64,
@@ -411,6 +411,9 @@ def check(peer_dir):
     ok = True
     for name, cfg in CONFIGS.items():
         meta = json.loads((Path(peer_dir) / f"{name}.json").read_text())["config"]
+        if meta["variant"] != "jacobian":
+            print(f"config {name}.variant: candle {meta['variant']!r}, here 'jacobian'")
+            ok = False
         for part in ("extractor", "applier"):
             for key, value in cfg[part].items():
                 if meta[part][key] != value:

@@ -17,11 +17,11 @@ use npr_pipeline::{RunOptions, TrainOptions, TrainProgress, Trainer, Variant, de
 pub struct TrainArgs {
     /// The source identity's poses: a folder of OBJ files (see --template), a glTF/GLB with
     /// animation clips, or a .poseset(.gz) cache. Default: the embedded body in assets/body
-    /// (128 training poses, 64 of the main sampler and 64 of the wide one; 16 held-out poses,
+    /// (256 training poses, 128 of the main sampler and 128 of the wide one; 16 held-out poses,
     /// also evaluated on two other body identities, and 16 out-of-distribution poses).
     #[arg(long)]
     pub poses: Option<PathBuf>,
-    /// With the embedded default: train on this pose cache instead of its 128 training poses
+    /// With the embedded default: train on this pose cache instead of its 256 training poses
     /// (the same body template and topology, e.g. the reduced benchmark's 300 training poses,
     /// `target/body-benchmark-reduced/train.poseset`, or a mix of samplers written by `cargo
     /// xtask make-body-poses`), keeping its held-out, test and out-of-distribution sets.

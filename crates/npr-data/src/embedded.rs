@@ -21,7 +21,9 @@
 //! Why the training set mixes two samplers: trained on main poses alone, the default's model
 //! reconstructs the wide sampler's poses with 10× its held-out error (joints bent past any
 //! training pose collapse); half main and half wide poses cut that error 3× and lower the
-//! held-out error too, at the same steps (`docs/results.md`, "Pose coverage"). The wide
+//! held-out error too, at the same steps (`docs/results.md`, "Pose coverage"), and 128 + 128
+//! instead of 64 + 64 poses lower both errors again by a seventh and a quarter ("Training
+//! knobs"). The wide
 //! training poses are drawn with their own seed, so the out-of-distribution set stays unseen,
 //! but it is then held out from a sampler the model was trained on: the check measures
 //! generalization to new poses of the wide ranges, no longer extrapolation beyond them.
@@ -42,9 +44,9 @@ use crate::anny::{AnnyModel, SamplerKind};
 use crate::{DataError, EvalPoses, PoseSet, Result, TransferSet};
 
 /// Training poses of the main sampler stored (the benchmark's first ones).
-pub const TRAIN_POSES: usize = 64;
+pub const TRAIN_POSES: usize = 128;
 /// Training poses of the wide sampler ([`SamplerKind::Wide`]) stored after them.
-pub const TRAIN_WIDE_POSES: usize = 64;
+pub const TRAIN_WIDE_POSES: usize = 128;
 /// Seed of the wide training poses (not the benchmark's out-of-distribution seed).
 pub const TRAIN_WIDE_SEED: u64 = 0x7472_7764;
 /// Test poses stored per identity.
@@ -61,7 +63,7 @@ fn gz_path(dir: &Path, stem: &str) -> PathBuf {
 }
 
 /// The committed files, compiled into the crate (feature `embedded-body`, on by default: about
-/// 3.7 MB), so a binary finds them wherever it runs, without the repository beside it.
+/// 5.7 MB), so a binary finds them wherever it runs, without the repository beside it.
 #[cfg(feature = "embedded-body")]
 mod files {
     /// `(stem, gzip cache)` of every set of the embedded body.

@@ -14,6 +14,7 @@
 
 mod cross_attention;
 mod dense;
+mod exp;
 mod full_attention;
 mod host;
 mod mlp;

@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::host;
+use super::{exp, host};
 
 /// `L  #Q by k by C` logits, `V  #Q by k by C` values →
 /// `y  #Q by C`, `y[q, c] = Σ_j softmax_j(L[q, ·, c])[j] · V[q, j, c]` (softmax per channel over
@@ -79,9 +79,10 @@ impl CustomOp2 for NeighbourAttention {
                     }
                     for (wr, lr) in wq.chunks_exact_mut(c).zip(lq.chunks_exact(c)) {
                         for ((o, &x), &m) in wr.iter_mut().zip(lr).zip(&acc) {
-                            *o = (x - m).exp();
+                            *o = x - m;
                         }
                     }
+                    exp::exp_nonpositive_in_place(wq);
                     acc.fill(0.0);
                     for row in wq.chunks_exact(c) {
                         acc.iter_mut().zip(row).for_each(|(s, &x)| *s += x);
