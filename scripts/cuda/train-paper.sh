@@ -5,16 +5,17 @@
 #
 # It runs from files alone, with no network and no cargo: the GPU machines this project is lent
 # reach no package registry. What it needs, all built or generated on a machine that has them:
-#   - an `npr` binary built with `--features cuda` (docs/cuda.md, "Building on a machine with a
-#     GPU"; NPR, default target/release/npr), linked against the CUDA libraries of the machine it
-#     runs on (libcuda from the driver; cuBLAS, cuRAND, NVRTC and the runtime from the toolkit);
+#   - an `npr` binary built with `--features cuda`: scripts/cuda/build.sh makes one on a machine
+#     without CUDA (NPR, default target/cuda-build/release/npr). It loads the CUDA libraries when
+#     the GPU is opened: the driver's libcuda.so.1, and cuBLAS, cuBLASLt, cuRAND and NVRTC of
+#     CUDA 13 on LD_LIBRARY_PATH (a toolkit install, or the nvidia-* wheels' lib folders);
 #   - the body benchmark's training poses (BENCH, default target/body-benchmark-reduced, from
 #     `cargo xtask make-body-benchmark --reduced`; only train.poseset is read).
 # It checks that the binary can open the GPU before training (`--device` refuses a build without
 # CUDA with a message saying so).
 #
 # Usage: scripts/cuda/train-paper.sh
-# Env:   NPR     the CUDA build of npr            (default target/release/npr)
+# Env:   NPR     the CUDA build of npr            (default target/cuda-build/release/npr)
 #        BENCH   the benchmark folder             (default target/body-benchmark-reduced)
 #        DEVICE  the GPU                          (default cuda:0)
 #        STEPS   optimizer steps                  (default 1000)
@@ -23,14 +24,14 @@
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
-NPR="${NPR:-$ROOT/target/release/npr}"
+NPR="${NPR:-$ROOT/target/cuda-build/release/npr}"
 BENCH="${BENCH:-$ROOT/target/body-benchmark-reduced}"
 DEVICE="${DEVICE:-cuda:0}"
 STEPS="${STEPS:-1000}"
 BATCH="${BATCH:-1}"
 OUT="${OUT:-$ROOT/target/cuda-train-paper}"
 
-[ -x "$NPR" ] || { echo "no npr binary at $NPR; build it with --features cuda (docs/cuda.md) and set NPR" >&2; exit 1; }
+[ -x "$NPR" ] || { echo "no npr binary at $NPR; build it with scripts/cuda/build.sh (docs/cuda.md) or set NPR" >&2; exit 1; }
 [ -f "$BENCH/train.poseset" ] || { echo "no $BENCH/train.poseset; run cargo xtask make-body-benchmark --reduced, or set BENCH" >&2; exit 1; }
 
 echo "== $("$NPR" --version), device $DEVICE, $STEPS steps of batch $BATCH, paper configuration"

@@ -45,9 +45,16 @@ pub mod train;
 pub mod train_diffusion;
 pub mod transfer;
 
+/// `npr --version`: the crate version and whether this build can run on a GPU, so a binary
+/// copied to a GPU machine (scripts/cuda/train-paper.sh prints it) says what it is.
+#[cfg(feature = "cuda")]
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (cuda)");
+#[cfg(not(feature = "cuda"))]
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (cpu only)");
+
 /// Neural pose representation: learn, transfer and generate poses of 3D meshes.
 #[derive(Parser, Debug)]
-#[command(name = "npr", version, about, long_about = None)]
+#[command(name = "npr", version = VERSION, about, long_about = None)]
 pub struct Cli {
     /// What to do.
     #[command(subcommand)]

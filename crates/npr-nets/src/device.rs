@@ -49,11 +49,36 @@ impl DeviceChoice {
 
     /// Opens the device: the CPU always; a GPU only in a build with the `cuda` feature and on a
     /// machine whose driver sees that ordinal (candle's error otherwise).
+    ///
+    /// A `cuda` build loads the CUDA libraries (the driver's `libcuda`, cuBLAS, cuRAND, NVRTC)
+    /// when a GPU is first opened, not when the program starts, so the same binary runs on a
+    /// machine without them as long as it stays on the CPU. cudarc panics when a library is
+    /// missing; that panic is turned into [`NetsError::CudaUnavailable`] here.
     pub fn open(self) -> Result<Device> {
         match self {
             Self::Cpu => Ok(Device::Cpu),
-            Self::Cuda(ordinal) if Self::CUDA_BUILT => Ok(Device::new_cuda(ordinal)?),
+            Self::Cuda(ordinal) if Self::CUDA_BUILT => open_cuda(ordinal),
             Self::Cuda(ordinal) => Err(NetsError::NoCuda { ordinal }),
+        }
+    }
+}
+
+/// `Device::new_cuda`, with cudarc's panic on a missing CUDA library caught and reported.
+fn open_cuda(ordinal: usize) -> Result<Device> {
+    // The default hook would print the panic before it is caught; silence it for this call only.
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let opened = std::panic::catch_unwind(|| Device::new_cuda(ordinal));
+    std::panic::set_hook(hook);
+    match opened {
+        Ok(device) => Ok(device?),
+        Err(payload) => {
+            let reason = payload
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "the CUDA runtime panicked".to_string());
+            Err(NetsError::CudaUnavailable { ordinal, reason })
         }
     }
 }
@@ -82,6 +107,20 @@ mod tests {
         for text in ["gpu", "cuda:", "cuda:x", "cuda:-1", "CPU", ""] {
             let err = text.parse::<DeviceChoice>().unwrap_err().to_string();
             assert!(err.contains("`cpu`, `cuda` or `cuda:N`"), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_missing_cuda_library_is_an_error_not_a_panic() {
+        // On a machine with a working GPU this opens it; everywhere else (no driver, or a build
+        // without the feature) it must come back as an error naming the fix.
+        match DeviceChoice::Cuda(0).open() {
+            Ok(device) => assert!(device.is_cuda()),
+            Err(err) => {
+                let text = err.to_string();
+                assert!(text.contains("cuda:0"), "{text}");
+                assert!(text.contains("--device cpu"), "{text}");
+            }
         }
     }
 

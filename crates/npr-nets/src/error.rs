@@ -62,6 +62,16 @@ pub enum NetsError {
         /// The GPU ordinal asked for.
         ordinal: usize,
     },
+    /// A `cuda` build could not load the CUDA libraries when the GPU was opened.
+    #[error(
+        "device cuda:{ordinal} could not be opened: {reason}. This binary loads the NVIDIA driver's libcuda.so.1 and CUDA's libcublas, libcublasLt, libcurand and libnvrtc when a GPU is first used: install the driver, put those libraries on LD_LIBRARY_PATH (docs/cuda.md), or use --device cpu"
+    )]
+    CudaUnavailable {
+        /// The GPU ordinal asked for.
+        ordinal: usize,
+        /// What the CUDA loader said.
+        reason: String,
+    },
     /// The upstream gradient handed to [`crate::PoseApplier::latent_gradient`] is not shaped
     /// like the applier's output.
     #[error(
