@@ -220,7 +220,7 @@ fn transfer_all(
 ) -> Result<AnimalOutcome> {
     let t = &set.targets()[0];
     let flip_counter = FlipCounter::new(t.target().prepared().mesh());
-    let counter = SelfIntersectionCounter::new(t.target().prepared().mesh());
+    let crossing_counter = SelfIntersectionCounter::new(t.target().prepared().mesh());
     let mut out = AnimalOutcome {
         seen: Default::default(),
         held_out: Default::default(),
@@ -242,8 +242,8 @@ fn transfer_all(
             (&mut out.seen, &mut out.flips[0], &mut out.crossings[0])
         };
         flips.push(&flip_counter.report(&result)?);
-        crossings[0] += counter.count(&result)?.pairs;
-        crossings[1] += counter.count(reference)?.pairs;
+        crossings[0] += crossing_counter.count(&result)?.pairs;
+        crossings[1] += crossing_counter.count(reference)?.pairs;
         group[0].push(&VertexErrors::between(&result, reference)?);
         group[1].push(&VertexErrors::between(
             t.target().prepared().mesh(),
