@@ -1,5 +1,5 @@
 //! `e^x` over a slice, for the softmax of [`super::neighbour_attention`], written so the
-//! compiler vectorizes it.
+//! compiler can vectorize it (branch-free f32 arithmetic, no calls).
 //!
 //! Why not `f32::exp`: it is a call into libm per element, which no loop vectorizes, and it
 //! took 28 % of h's forward pass on 14k faces (perf, docs/benchmarks.md). Why not a SIMD
