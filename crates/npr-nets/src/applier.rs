@@ -6,9 +6,11 @@ use npr_geom::DVec3;
 use npr_geom::sampling::KnnIndex;
 
 use crate::extractor::positions_tensor;
-use crate::layers::{CrossAttention, CrossAttentionInput, Dense, Neighbourhood, relu};
+use crate::layers::{
+    CrossAttention, CrossAttentionInput, Dense, Neighbourhood, polar_jacobians, relu,
+};
 use crate::memo::LastResult;
-use crate::{ApplierConfig, NetsError, PoseLatent, Result, Variant};
+use crate::{ApplierConfig, JacobianForm, NetsError, PoseLatent, Result, Variant};
 
 /// Queries decoded together by [`PoseApplier::forward`]: at the small configuration's width a
 /// block's largest tensors (`#Q·(k+1) by 64` f32) are about 4 MB. Measured on h of the small
@@ -46,7 +48,9 @@ struct HeadBlock {
 /// `Linear(width → head) · blocks · ReLU · Linear(head → out)` decodes it, its last layer
 /// zero-initialized. The zero output is read as "no deformation": the Jacobian variant returns
 /// `I + out` (the identity Jacobian solves to the template itself, since the solve discards the
-/// normal component) and the vertex variant `q + out`, so training starts from the template.
+/// normal component) or, with [`JacobianForm::Polar`], the rotation-times-stretch of
+/// [`polar_jacobians`] (also `I` at zero), and the vertex variant `q + out`, so training starts
+/// from the template.
 ///
 /// Checkpoint names: `attn`, `input`, `block{i}.{fc1,fc2,proj}`, `out`.
 #[derive(Clone, Debug)]
@@ -249,10 +253,13 @@ impl PoseApplier {
         }
         let out = self.out.forward(&relu(&h)?)?;
         Ok(match self.variant {
-            Variant::Jacobian => {
-                let eye = Tensor::eye(3, out.dtype(), &self.device)?.reshape((1, 9))?;
-                out.broadcast_add(&eye)?.reshape((queries.len(), 3, 3))?
-            }
+            Variant::Jacobian => match self.config.jacobian {
+                JacobianForm::Free => {
+                    let eye = Tensor::eye(3, out.dtype(), &self.device)?.reshape((1, 9))?;
+                    out.broadcast_add(&eye)?.reshape((queries.len(), 3, 3))?
+                }
+                JacobianForm::Polar => polar_jacobians(&out)?,
+            },
             Variant::Vertex => (out + q)?,
         })
     }

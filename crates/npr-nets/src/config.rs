@@ -180,6 +180,17 @@ impl Default for ExtractorConfig {
     }
 }
 
+/// How the Jacobian variant reads h's nine outputs per face.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum JacobianForm {
+    /// `J = I + O`: any 3×3 matrix, reflections included (the authors').
+    #[default]
+    Free,
+    /// `J = R(ω) · (I + ½ S)²` ([`crate::layers::polar_jacobians`]): a rotation times a
+    /// symmetric positive semi-definite stretch, never a reflection.
+    Polar,
+}
+
 /// Sizes of the pose applier h.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ApplierConfig {
@@ -197,6 +208,9 @@ pub struct ApplierConfig {
     /// see [`ExtractorScales`]). Fixed, so h is a local field: a query's output depends only on
     /// its position and the latent, never on the other queries of the target.
     pub length_scale: f64,
+    /// How the Jacobian variant reads the head's nine outputs (the vertex variant ignores it).
+    #[serde(default)]
+    pub jacobian: JacobianForm,
 }
 
 impl Default for ApplierConfig {
@@ -208,6 +222,7 @@ impl Default for ApplierConfig {
             head_width: 128,
             head_blocks: 5,
             length_scale: 1.0,
+            jacobian: JacobianForm::Free,
         }
     }
 }

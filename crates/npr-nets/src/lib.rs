@@ -82,8 +82,8 @@ pub mod layers;
 pub use applier::{LatentGradient, PoseApplier, QUERY_BLOCK};
 pub use budget::check_fits;
 pub use config::{
-    ApplierConfig, ExtractorConfig, ExtractorScales, FinalBlockKind, NetsConfig, SamplingFrame,
-    TransitionKind,
+    ApplierConfig, ExtractorConfig, ExtractorScales, FinalBlockKind, JacobianForm, NetsConfig,
+    SamplingFrame, TransitionKind,
 };
 pub use device::DeviceChoice;
 pub use error::{NetsError, Result, TensorMismatch};

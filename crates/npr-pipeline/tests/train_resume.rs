@@ -261,6 +261,96 @@ fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     assert!(err.to_string().contains("anchor_jitter"), "{err}");
 }
 
+#[test]
+fn stretched_identities_change_training_resume_bit_for_bit_and_are_written() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let plain = root.path().join("plain");
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    let opts = TrainOptions {
+        steps: 4,
+        ..options(Variant::Jacobian)
+    };
+    let stretched = TrainOptions {
+        identity_stretch: 0.3,
+        identities: 3,
+        ..opts
+    };
+    Trainer::new(&data, opts, &plain, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN, |_| {})
+        .unwrap();
+    assert!(
+        !plain.join("identities").exists(),
+        "nothing to look at without the option"
+    );
+    Trainer::new(&data, stretched, &straight, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN, |_| {})
+        .unwrap();
+    assert_ne!(
+        weights(&plain),
+        weights(&straight),
+        "the identities are used"
+    );
+    // Each identity is written with the first training pose on it, same faces as the template.
+    let template = npr_io::obj::read_obj(straight.join("identities/stretched-2.obj")).unwrap();
+    let posed = npr_io::obj::read_obj(straight.join("identities/stretched-2-pose-0.obj")).unwrap();
+    template.check_same_connectivity(&posed).unwrap();
+    assert_eq!(
+        template.vertex_count(),
+        data.train().template().vertex_count()
+    );
+    Trainer::new(&data, stretched, &killed, false, &Device::Cpu)
+        .unwrap()
+        .run_until(3, &RUN, |_| {})
+        .unwrap();
+    let mut resumed = Trainer::new(&data, stretched, &killed, false, &Device::Cpu).unwrap();
+    assert_eq!(resumed.resumed_from(), 2);
+    resumed.run(&RUN, |_| {}).unwrap();
+    drop(resumed);
+    assert_eq!(weights(&straight), weights(&killed));
+    let other = TrainOptions {
+        identities: 4,
+        ..stretched
+    };
+    let err = Trainer::new(&data, other, &killed, false, &Device::Cpu).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PipelineError::ResumeMismatch {
+                field: "identities",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let bad = TrainOptions {
+        identity_stretch: -0.1,
+        ..stretched
+    };
+    let err = Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
+    assert!(err.to_string().contains("identity_stretch"), "{err}");
+    // The vertex variant trains on them too (its targets are placed, not centred).
+    let vertex = TrainOptions {
+        steps: 2,
+        identity_stretch: 0.3,
+        identities: 2,
+        ..options(Variant::Vertex)
+    };
+    let summary = Trainer::new(
+        &data,
+        vertex,
+        &root.path().join("vertex"),
+        false,
+        &Device::Cpu,
+    )
+    .unwrap()
+    .run(&RUN, |_| {})
+    .unwrap();
+    assert!(summary.last.unwrap().train_loss.is_finite());
+}
+
 /// One run per output folder: a second trainer on a folder in use is refused with a message
 /// naming the holder, and the folder is free again once the first is gone.
 #[test]

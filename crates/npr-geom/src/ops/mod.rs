@@ -3,6 +3,7 @@
 
 mod adjacency;
 mod cotmatrix;
+mod deformation_gradients;
 mod double_area;
 mod edges;
 mod face_centroids;
@@ -13,6 +14,7 @@ mod massmatrix;
 
 pub use adjacency::VertexAdjacency;
 pub use cotmatrix::cotmatrix;
+pub use deformation_gradients::deformation_gradients;
 pub use double_area::{
     DEGENERATE_RATIO, double_area, is_degenerate_triangle, triangle_double_area,
 };

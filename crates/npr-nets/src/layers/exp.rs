@@ -24,7 +24,42 @@ const ROUND: f32 = 12_582_912.0;
 
 /// Replaces every `x` of `xs` by `e^x`. Contract: every `x ≤ 0` (a softmax's logits minus their
 /// maximum), or NaN, which stays NaN; `x < -87` gives 0.
+///
+/// The same loop is compiled three times, for baseline x86-64 (4 lanes), AVX2 (8) and AVX-512
+/// (16), and picked at run time: the same IEEE operations in the same order on every path (no
+/// fused multiply-add is enabled by either feature, since Rust never contracts `a * b + c`),
+/// so the bits do not depend on the CPU (test `every_path_gives_the_same_bits`). On the
+/// AVX-512 machine the baseline loop left g's small forward pass a third in this function.
+// The one unsafe use: calling a `#[target_feature]` function after detecting the feature.
+#[allow(unsafe_code)]
 pub(super) fn exp_nonpositive_in_place(xs: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { exp_avx512(xs) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { exp_avx2(xs) };
+        }
+    }
+    exp_baseline(xs);
+}
+
+fn exp_baseline(xs: &mut [f32]) {
+    xs.iter_mut().for_each(|x| *x = exp_nonpositive(*x));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn exp_avx2(xs: &mut [f32]) {
+    xs.iter_mut().for_each(|x| *x = exp_nonpositive(*x));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn exp_avx512(xs: &mut [f32]) {
     xs.iter_mut().for_each(|x| *x = exp_nonpositive(*x));
 }
 
@@ -63,6 +98,36 @@ mod tests {
             worst = worst.max(((y as f64) - exact).abs() / exact);
         }
         assert!(worst < 2.5e-7, "worst relative error {worst:e}");
+    }
+
+    #[test]
+    #[allow(unsafe_code)]
+    fn every_path_gives_the_same_bits() {
+        let xs: Vec<f32> = (0..=200_000)
+            .map(|i| -(i as f32) * 4.4e-4)
+            .chain([0.0, -0.0, -87.5, f32::NEG_INFINITY])
+            .collect();
+        let mut baseline = xs.clone();
+        exp_baseline(&mut baseline);
+        let mut dispatched = xs.clone();
+        exp_nonpositive_in_place(&mut dispatched);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&baseline), bits(&dispatched));
+        #[cfg(target_arch = "x86_64")]
+        for (feature, path) in [
+            (
+                std::arch::is_x86_feature_detected!("avx2"),
+                exp_avx2 as unsafe fn(&mut [f32]),
+            ),
+            (std::arch::is_x86_feature_detected!("avx512f"), exp_avx512),
+        ] {
+            if feature {
+                let mut out = xs.clone();
+                // SAFETY: the feature was detected.
+                unsafe { path(&mut out) };
+                assert_eq!(bits(&baseline), bits(&out));
+            }
+        }
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! [`TrainProgress`] callback.
 
 mod checkpoint;
+mod identities;
 mod log;
 mod options;
 
@@ -30,6 +31,7 @@ use crate::eval::{EvalReport, EvalSet};
 use crate::model::{mean_point, measured_config, points_tensor};
 use crate::{PipelineError, PoseModel, Result, Variant};
 use checkpoint::DataFingerprint;
+use identities::IdentityBank;
 
 /// What [`Trainer::run_until`] tells its progress callback.
 #[derive(Clone, Copy, Debug)]
@@ -86,6 +88,7 @@ pub struct Trainer {
     model: PoseModel,
     adam: Adam,
     examples: Vec<Example>,
+    identities: IdentityBank,
     eval: Option<EvalSet>,
     ood_eval: Option<EvalSet>,
     out: PathBuf,
@@ -104,6 +107,7 @@ impl std::fmt::Debug for Trainer {
         f.debug_struct("Trainer")
             .field("options", &self.options)
             .field("examples", &self.examples.len())
+            .field("identities", &self.identities.len())
             .field("out", &self.out)
             .field("step", &self.step)
             .finish_non_exhaustive()
@@ -164,6 +168,7 @@ impl Trainer {
             .iter()
             .map(|pose| prepare_example(&model, pose, device))
             .collect::<Result<Vec<_>>>()?;
+        let identities = IdentityBank::new(&model, train.poses(), &options, device)?;
         let eval = match data.held_out()? {
             Some(held_out) => Some(EvalSet::new(&model, &held_out, None)?),
             None => None,
@@ -178,6 +183,7 @@ impl Trainer {
             model,
             adam,
             examples,
+            identities,
             eval,
             ood_eval,
             out: out.to_path_buf(),
@@ -190,6 +196,9 @@ impl Trainer {
             _lock: lock,
         };
         std::fs::create_dir_all(out).map_err(PipelineError::io(out))?;
+        trainer
+            .identities
+            .write(&out.join("identities"), trainer.model.variant())?;
         log::truncate(&trainer.log_path(), trainer.step)?;
         Ok(trainer)
     }
@@ -271,15 +280,17 @@ impl Trainer {
                 .extractor()
                 .forward(&ex.tokens, &ex.plan)?;
             let latent = self.jitter_anchors(latent, slot as u64)?;
-            let out = self
-                .model
-                .applier_output(&latent, self.model.source(), false)?;
+            let (target, expected) = match self.identities.pick(self.step, slot as u64) {
+                Some(identity) => (identity.target(), identity.pose(i)),
+                None => (self.model.source(), &ex.target),
+            };
+            let out = self.model.applier_output(&latent, target, false)?;
             // A sum, not a max: NaN propagates through every addition.
             if !out.sum_all()?.to_scalar::<f32>()?.is_finite() {
                 return Ok(None);
             }
-            let predicted = self.model.solve_output(&out, self.model.source())?;
-            let loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
+            let predicted = self.model.solve_output(&out, target)?;
+            let loss = (predicted - expected)?.sqr()?.mean_all()?;
             total = Some(match total {
                 Some(t) => (t + loss)?,
                 None => loss,
