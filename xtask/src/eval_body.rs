@@ -62,13 +62,6 @@ pub struct EvalRunArgs {
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
-    /// Also train h on stretched copies of each source template carrying the same poses by
-    /// deformation transfer: their log-scale standard deviation (0: none).
-    #[arg(long, default_value_t = 0.0)]
-    pub identity_stretch: f64,
-    /// How many stretched copies `--identity-stretch` makes.
-    #[arg(long, default_value_t = 8)]
-    pub identities: usize,
     /// Network sizes, as `train-identity --config` names them (`small`, `small-posed`,
     /// `small-authors`, `paper` or a NetsConfig JSON file such as the ablations in
     /// assets/configs); each variant's training takes them with its own variant. Default: the
@@ -88,8 +81,6 @@ impl EvalRunArgs {
             seed: self.seed,
             sampling: self.sampling,
             anchor_jitter: self.anchor_jitter,
-            identity_stretch: self.identity_stretch,
-            identities: self.identities,
             nets: self.config,
             fresh: self.fresh,
             device: self.device.device,

@@ -66,13 +66,6 @@ pub struct TrainArgs {
     /// none).
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
-    /// Also train h on stretched copies of the source template carrying the same poses by
-    /// deformation transfer: their log-scale standard deviation (0: none; 0.2 is a start).
-    #[arg(long, default_value_t = 0.0)]
-    pub identity_stretch: f64,
-    /// How many stretched copies `--identity-stretch` makes.
-    #[arg(long, default_value_t = 8)]
-    pub identities: usize,
     /// Seed of the initialization and the pose order (same seed, same model).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -172,8 +165,6 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
         lr_final: args.lr_final,
         seed: args.seed,
         anchor_jitter: args.anchor_jitter,
-        identity_stretch: args.identity_stretch,
-        identities: args.identities,
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {

@@ -3,7 +3,6 @@
 
 mod adjacency;
 mod cotmatrix;
-mod deformation_gradients;
 mod double_area;
 mod edges;
 mod face_centroids;
@@ -14,7 +13,6 @@ mod massmatrix;
 
 pub use adjacency::VertexAdjacency;
 pub use cotmatrix::cotmatrix;
-pub use deformation_gradients::deformation_gradients;
 pub use double_area::{
     DEGENERATE_RATIO, double_area, is_degenerate_triangle, triangle_double_area,
 };

@@ -105,11 +105,6 @@ pub struct Training {
     pub sampling: Option<SamplingFrame>,
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     pub anchor_jitter: f64,
-    /// Log-scale deviation of the stretched identities h also trains on
-    /// ([`TrainOptions::identity_stretch`]; 0: none).
-    pub identity_stretch: f64,
-    /// How many stretched identities ([`TrainOptions::identities`]).
-    pub identities: usize,
     /// The networks (`None`: [`TrainOptions::small`]'s); the variant is set per training.
     pub nets: Option<NetsConfig>,
     /// Retrain and refit from scratch instead of resuming or reusing what the output folder
@@ -125,8 +120,6 @@ impl Default for Training {
             seed: 0,
             sampling: None,
             anchor_jitter: 0.0,
-            identity_stretch: 0.0,
-            identities: 0,
             nets: None,
             fresh: false,
             device: DeviceChoice::Cpu,
@@ -143,8 +136,6 @@ impl Training {
             steps,
             seed: self.seed,
             anchor_jitter: self.anchor_jitter,
-            identity_stretch: self.identity_stretch,
-            identities: self.identities,
             ..small
         };
         if let Some(sampling) = self.sampling {

@@ -157,16 +157,6 @@ pub(super) fn check_resume(
             s.anchor_jitter.to_string(),
             o.anchor_jitter.to_string(),
         ),
-        (
-            "identity_stretch",
-            s.identity_stretch.to_string(),
-            o.identity_stretch.to_string(),
-        ),
-        (
-            "identities",
-            s.identities.to_string(),
-            o.identities.to_string(),
-        ),
         ("adam", format!("{:?}", s.adam), format!("{:?}", o.adam)),
     ] {
         if a != b {

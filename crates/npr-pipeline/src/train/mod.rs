@@ -7,7 +7,6 @@
 //! [`TrainProgress`] callback.
 
 mod checkpoint;
-mod identities;
 mod log;
 mod options;
 
@@ -31,7 +30,6 @@ use crate::eval::{EvalReport, EvalSet};
 use crate::model::{mean_point, measured_config, points_tensor};
 use crate::{PipelineError, PoseModel, Result, Variant};
 use checkpoint::DataFingerprint;
-use identities::IdentityBank;
 
 /// What [`Trainer::run_until`] tells its progress callback.
 #[derive(Clone, Copy, Debug)]
@@ -88,7 +86,6 @@ pub struct Trainer {
     model: PoseModel,
     adam: Adam,
     examples: Vec<Example>,
-    identities: IdentityBank,
     eval: Option<EvalSet>,
     ood_eval: Option<EvalSet>,
     out: PathBuf,
@@ -107,7 +104,6 @@ impl std::fmt::Debug for Trainer {
         f.debug_struct("Trainer")
             .field("options", &self.options)
             .field("examples", &self.examples.len())
-            .field("identities", &self.identities.len())
             .field("out", &self.out)
             .field("step", &self.step)
             .finish_non_exhaustive()
@@ -168,7 +164,6 @@ impl Trainer {
             .iter()
             .map(|pose| prepare_example(&model, pose, device))
             .collect::<Result<Vec<_>>>()?;
-        let identities = IdentityBank::new(&model, train.poses(), &options, device)?;
         let eval = match data.held_out()? {
             Some(held_out) => Some(EvalSet::new(&model, &held_out, None)?),
             None => None,
@@ -183,7 +178,6 @@ impl Trainer {
             model,
             adam,
             examples,
-            identities,
             eval,
             ood_eval,
             out: out.to_path_buf(),
@@ -196,9 +190,6 @@ impl Trainer {
             _lock: lock,
         };
         std::fs::create_dir_all(out).map_err(PipelineError::io(out))?;
-        trainer
-            .identities
-            .write(&out.join("identities"), trainer.model.variant())?;
         log::truncate(&trainer.log_path(), trainer.step)?;
         Ok(trainer)
     }
@@ -280,17 +271,15 @@ impl Trainer {
                 .extractor()
                 .forward(&ex.tokens, &ex.plan)?;
             let latent = self.jitter_anchors(latent, slot as u64)?;
-            let (target, expected) = match self.identities.pick(self.step, slot as u64) {
-                Some(identity) => (identity.target(), identity.pose(i)),
-                None => (self.model.source(), &ex.target),
-            };
-            let out = self.model.applier_output(&latent, target, false)?;
+            let out = self
+                .model
+                .applier_output(&latent, self.model.source(), false)?;
             // A sum, not a max: NaN propagates through every addition.
             if !out.sum_all()?.to_scalar::<f32>()?.is_finite() {
                 return Ok(None);
             }
-            let predicted = self.model.solve_output(&out, target)?;
-            let loss = (predicted - expected)?.sqr()?.mean_all()?;
+            let predicted = self.model.solve_output(&out, self.model.source())?;
+            let loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
             total = Some(match total {
                 Some(t) => (t + loss)?,
                 None => loss,

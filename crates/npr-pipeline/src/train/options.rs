@@ -29,15 +29,6 @@ pub struct TrainOptions {
     /// tolerate a target whose parts sit a little elsewhere than the source's.
     #[serde(default)]
     pub anchor_jitter: f64,
-    /// Log-scale standard deviation of the stretched identities h is also trained on (0: none;
-    /// see `identities.rs`): at each step the pose is decoded, with equal odds, on the source
-    /// template or on one of [`TrainOptions::identities`] seeded stretched copies carrying the
-    /// same pose by deformation transfer.
-    #[serde(default)]
-    pub identity_stretch: f64,
-    /// How many stretched identities (used only when `identity_stretch` is positive).
-    #[serde(default)]
-    pub identities: usize,
 }
 
 impl TrainOptions {
@@ -55,8 +46,6 @@ impl TrainOptions {
             adam: AdamConfig::default(),
             seed: 0,
             anchor_jitter: 0.0,
-            identity_stretch: 0.0,
-            identities: 0,
         }
     }
 
@@ -78,15 +67,6 @@ impl TrainOptions {
                 format!(
                     "{}: use 0 (none) or a positive number of length scales such as 0.5",
                     self.anchor_jitter
-                ),
-            );
-        }
-        if !(self.identity_stretch >= 0.0 && self.identity_stretch <= 1.0) {
-            return bad(
-                "identity_stretch",
-                format!(
-                    "{}: use 0 (none) or a log-scale deviation up to 1, such as 0.2",
-                    self.identity_stretch
                 ),
             );
         }
