@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use npr_cli::pictures::write_rows;
 use npr_cli::protocol::ProtocolBars;
-use npr_nets::{NetsConfig, SamplingFrame};
+use npr_nets::{JacobianForm, NetsConfig, SamplingFrame};
 use npr_pipeline::Variant;
 use npr_pipeline::protocol::{BodyBenchmark, BodyProtocol, Training, body_protocol};
 use npr_render::View;
@@ -59,6 +59,9 @@ pub struct EvalRunArgs {
     /// small configuration's).
     #[arg(long)]
     pub sampling: Option<SamplingFrame>,
+    /// How h's outputs become Jacobians: `free` or `polar` (default: the configuration's).
+    #[arg(long)]
+    pub jacobian: Option<JacobianForm>,
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
@@ -80,6 +83,7 @@ impl EvalRunArgs {
         Training {
             seed: self.seed,
             sampling: self.sampling,
+            jacobian: self.jacobian,
             anchor_jitter: self.anchor_jitter,
             nets: self.config,
             fresh: self.fresh,

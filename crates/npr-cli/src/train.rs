@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use npr_data::{EvalPoses, PoseFileOptions, TransferSet, open_poses};
-use npr_nets::{NetsConfig, SamplingFrame};
+use npr_nets::{JacobianForm, NetsConfig, SamplingFrame};
 use npr_pipeline::{RunOptions, TrainOptions, TrainProgress, Trainer, Variant, describe};
 
 /// Options of `npr train` and `cargo xtask train-identity`.
@@ -50,6 +50,11 @@ pub struct TrainArgs {
     /// the source template at rest, each keypoint anchored there; npr-nets SamplingFrame).
     #[arg(long)]
     pub sampling: Option<SamplingFrame>,
+    /// How h's outputs become Jacobians: `free` (I + O, the authors'; the default) or `polar`
+    /// (a rotation times a symmetric stretch, never a reflection: no inside-out limbs, at some
+    /// PMD; docs/results.md, "Rotation-times-stretch Jacobians").
+    #[arg(long)]
+    pub jacobian: Option<JacobianForm>,
     /// Optimizer steps (default 6000).
     #[arg(long)]
     pub steps: Option<u64>,
@@ -92,7 +97,7 @@ pub struct TrainArgs {
     pub device: crate::device::DeviceArg,
 }
 
-/// The network configuration named by `--config`, `--variant` and `--sampling`.
+/// The network configuration named by `--config`, `--variant`, `--sampling` and `--jacobian`.
 pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
     let mut config = args
         .config
@@ -100,6 +105,9 @@ pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
         .with_variant(args.variant);
     if let Some(sampling) = args.sampling {
         config.extractor.sampling = sampling;
+    }
+    if let Some(form) = args.jacobian {
+        config.applier.jacobian = form;
     }
     Ok(config)
 }

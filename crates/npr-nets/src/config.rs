@@ -191,6 +191,21 @@ pub enum JacobianForm {
     Polar,
 }
 
+impl std::str::FromStr for JacobianForm {
+    type Err = NetsError;
+
+    /// `free` or `polar`.
+    fn from_str(name: &str) -> Result<Self> {
+        match name {
+            "free" => Ok(Self::Free),
+            "polar" => Ok(Self::Polar),
+            other => Err(NetsError::InvalidConfig(format!(
+                "Jacobian form `{other}`: expected `free` (I + O) or `polar` (R(ω)(I + S/2)²)"
+            ))),
+        }
+    }
+}
+
 /// Sizes of the pose applier h.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ApplierConfig {

@@ -9,8 +9,8 @@ use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
 use npr_nets::layers::{Neighbourhood, NormKind, Pooling, TransitionAttention};
 use npr_nets::{
-    ExtractorConfig, FinalBlockKind, NetsConfig, NetsError, PoseLatent, PoseNets, SamplingFrame,
-    Tokens, TransitionKind, Variant,
+    ExtractorConfig, FinalBlockKind, JacobianForm, NetsConfig, NetsError, PoseLatent, PoseNets,
+    SamplingFrame, Tokens, TransitionKind, Variant,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -386,6 +386,54 @@ fn applier_output_on_a_face_does_not_depend_on_other_faces() {
         d_sub < 1e-5 && d_grown < 1e-5,
         "subset {d_sub}, with extra faces {d_grown}"
     );
+}
+
+/// `JacobianForm::Polar`: the identity at initialization like the free form, and with a live
+/// head no predicted Jacobian has a negative determinant (the free form's do).
+#[test]
+fn polar_jacobians_start_at_the_identity_and_never_reflect() {
+    let (tokens, queries) = tokens_for(Variant::Jacobian);
+    let mut config = NetsConfig::small().with_length_scales_of(&queries).unwrap();
+    config.applier.jacobian = JacobianForm::Polar;
+    let back: NetsConfig = serde_json::from_str(&serde_json::to_string(&config).unwrap()).unwrap();
+    assert_eq!(back, config);
+    let nets = PoseNets::new(config, 5, &Device::Cpu).unwrap();
+    let latent = nets.extractor().extract(&tokens, 0).unwrap();
+    let start = nets.applier().forward(&latent, &queries).unwrap();
+    let identity = Tensor::eye(3, DType::F32, &Device::Cpu)
+        .unwrap()
+        .broadcast_as(start.dims())
+        .unwrap();
+    assert_eq!(max_diff(&start, &identity), 0.0);
+    let determinants = |nets: &PoseNets| -> Vec<f32> {
+        let j = nets.applier().forward(&latent, &queries).unwrap();
+        j.to_vec3::<f32>()
+            .unwrap()
+            .iter()
+            .map(|m| {
+                m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+            })
+            .collect()
+    };
+    for (form, seed) in [(JacobianForm::Free, 6), (JacobianForm::Polar, 6)] {
+        let mut config = config;
+        config.applier.jacobian = form;
+        let nets = PoseNets::new(config, seed, &Device::Cpu).unwrap();
+        {
+            let vars = nets.varmap().data().lock().unwrap();
+            let out = &vars["applier.out.weight"];
+            // A head far from the identity, as a badly extrapolated pose would drive it.
+            let live = Tensor::randn(0f32, 2.0, out.dims(), &Device::Cpu).unwrap();
+            out.set(&live).unwrap();
+        }
+        let negative = determinants(&nets).iter().filter(|&&d| d < 0.0).count();
+        match form {
+            JacobianForm::Free => assert!(negative > 0, "the free form can reflect"),
+            JacobianForm::Polar => assert_eq!(negative, 0),
+        }
+    }
 }
 
 // The authors' blocks in g (options of `ExtractorConfig`): each alone, all three, the preset.

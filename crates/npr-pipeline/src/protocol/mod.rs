@@ -24,7 +24,7 @@ mod images;
 mod refine;
 
 use npr_geom::TriMesh;
-use npr_nets::{DeviceChoice, NetsConfig, SamplingFrame};
+use npr_nets::{DeviceChoice, JacobianForm, NetsConfig, SamplingFrame};
 
 pub use animals::{
     AnimalOutcome, AnimalPair, AnimalProtocol, AnimalReport, animal_protocol, animal_table,
@@ -103,6 +103,8 @@ pub struct Training {
     pub seed: u64,
     /// Where g samples its keypoints (`None`: the configuration's).
     pub sampling: Option<SamplingFrame>,
+    /// How h's outputs become Jacobians (`None`: the configuration's).
+    pub jacobian: Option<JacobianForm>,
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     pub anchor_jitter: f64,
     /// The networks (`None`: [`TrainOptions::small`]'s); the variant is set per training.
@@ -119,6 +121,7 @@ impl Default for Training {
         Self {
             seed: 0,
             sampling: None,
+            jacobian: None,
             anchor_jitter: 0.0,
             nets: None,
             fresh: false,
@@ -140,6 +143,9 @@ impl Training {
         };
         if let Some(sampling) = self.sampling {
             options.config.extractor.sampling = sampling;
+        }
+        if let Some(form) = self.jacobian {
+            options.config.applier.jacobian = form;
         }
         options
     }
