@@ -99,17 +99,11 @@ pub struct TrainArgs {
 
 /// The network configuration named by `--config`, `--variant`, `--sampling` and `--jacobian`.
 pub fn configured_nets(args: &TrainArgs) -> Result<NetsConfig> {
-    let mut config = args
+    Ok(args
         .config
         .parse::<NetsConfig>()?
-        .with_variant(args.variant);
-    if let Some(sampling) = args.sampling {
-        config.extractor.sampling = sampling;
-    }
-    if let Some(form) = args.jacobian {
-        config.applier.jacobian = form;
-    }
-    Ok(config)
+        .with_variant(args.variant)
+        .with_choices(args.sampling, args.jacobian))
 }
 
 /// How `--poses` and `--train-poses` are read (OBJ template name, glTF frames per clip).

@@ -362,6 +362,22 @@ impl NetsConfig {
         self
     }
 
+    /// The same sizes with the choices a command line may override (`None`: keep this
+    /// configuration's): where g samples its keypoints and how h reads its Jacobians.
+    pub fn with_choices(
+        mut self,
+        sampling: Option<SamplingFrame>,
+        jacobian: Option<JacobianForm>,
+    ) -> Self {
+        if let Some(sampling) = sampling {
+            self.extractor.sampling = sampling;
+        }
+        if let Some(form) = jacobian {
+            self.applier.jacobian = form;
+        }
+        self
+    }
+
     /// Checks that the sizes fit together.
     pub fn validate(&self) -> Result<()> {
         let (e, a) = (&self.extractor, &self.applier);

@@ -63,6 +63,14 @@ fn zero_initialized_head_starts_at_the_template() {
     assert_eq!(common::mse(&out, &vertices_tensor(&queries)), 0.0);
 }
 
+/// The identity Jacobian on every face of `j  #F by 3 by 3`.
+fn identities_like(j: &Tensor) -> Tensor {
+    Tensor::eye(3, DType::F32, &Device::Cpu)
+        .unwrap()
+        .broadcast_as(j.dims())
+        .unwrap()
+}
+
 /// Every max-abs difference between two tensors of the same shape.
 fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
     max_abs(&(a - b).unwrap()) as f32
@@ -360,11 +368,10 @@ fn applier_output_on_a_face_does_not_depend_on_other_faces() {
     let (tokens, _) = tokens_for(Variant::Jacobian);
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
     let all = nets.applier().forward(&latent, &queries).unwrap();
-    let identity = Tensor::eye(3, DType::F32, &Device::Cpu)
-        .unwrap()
-        .broadcast_as(all.dims())
-        .unwrap();
-    assert!(max_diff(&all, &identity) > 1e-3, "the head must be live");
+    assert!(
+        max_diff(&all, &identities_like(&all)) > 1e-3,
+        "the head must be live"
+    );
     // A subset of the target's faces: every third face.
     let subset: Vec<usize> = (0..queries.len()).step_by(3).collect();
     let sub_queries: Vec<DVec3> = subset.iter().map(|&i| queries[i]).collect();
@@ -400,11 +407,7 @@ fn polar_jacobians_start_at_the_identity_and_never_reflect() {
     let nets = PoseNets::new(config, 5, &Device::Cpu).unwrap();
     let latent = nets.extractor().extract(&tokens, 0).unwrap();
     let start = nets.applier().forward(&latent, &queries).unwrap();
-    let identity = Tensor::eye(3, DType::F32, &Device::Cpu)
-        .unwrap()
-        .broadcast_as(start.dims())
-        .unwrap();
-    assert_eq!(max_diff(&start, &identity), 0.0);
+    assert_eq!(max_diff(&start, &identities_like(&start)), 0.0);
     let determinants = |nets: &PoseNets| -> Vec<f32> {
         let j = nets.applier().forward(&latent, &queries).unwrap();
         j.to_vec3::<f32>()
@@ -417,10 +420,10 @@ fn polar_jacobians_start_at_the_identity_and_never_reflect() {
             })
             .collect()
     };
-    for (form, seed) in [(JacobianForm::Free, 6), (JacobianForm::Polar, 6)] {
+    for form in [JacobianForm::Free, JacobianForm::Polar] {
         let mut config = config;
         config.applier.jacobian = form;
-        let nets = PoseNets::new(config, seed, &Device::Cpu).unwrap();
+        let nets = PoseNets::new(config, 6, &Device::Cpu).unwrap();
         {
             let vars = nets.varmap().data().lock().unwrap();
             let out = &vars["applier.out.weight"];

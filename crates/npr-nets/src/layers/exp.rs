@@ -47,6 +47,8 @@ pub(super) fn exp_nonpositive_in_place(xs: &mut [f32]) {
     exp_baseline(xs);
 }
 
+/// The loop itself; inlined into each feature's function, which compiles it for that feature.
+#[inline(always)]
 fn exp_baseline(xs: &mut [f32]) {
     xs.iter_mut().for_each(|x| *x = exp_nonpositive(*x));
 }
@@ -54,13 +56,13 @@ fn exp_baseline(xs: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn exp_avx2(xs: &mut [f32]) {
-    xs.iter_mut().for_each(|x| *x = exp_nonpositive(*x));
+    exp_baseline(xs);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn exp_avx512(xs: &mut [f32]) {
-    xs.iter_mut().for_each(|x| *x = exp_nonpositive(*x));
+    exp_baseline(xs);
 }
 
 #[inline(always)]

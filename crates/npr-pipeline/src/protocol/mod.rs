@@ -134,20 +134,16 @@ impl Training {
     /// The options of a `steps`-step training of `variant`.
     pub fn options(&self, variant: Variant, steps: u64) -> TrainOptions {
         let small = TrainOptions::small(variant);
-        let mut options = TrainOptions {
-            config: self.nets.map_or(small.config, |n| n.with_variant(variant)),
+        TrainOptions {
+            config: self
+                .nets
+                .map_or(small.config, |n| n.with_variant(variant))
+                .with_choices(self.sampling, self.jacobian),
             steps,
             seed: self.seed,
             anchor_jitter: self.anchor_jitter,
             ..small
-        };
-        if let Some(sampling) = self.sampling {
-            options.config.extractor.sampling = sampling;
         }
-        if let Some(form) = self.jacobian {
-            options.config.applier.jacobian = form;
-        }
-        options
     }
 }
 
