@@ -65,6 +65,10 @@ pub struct EvalRunArgs {
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
+    /// Weight of the per-face Jacobian term added to the Jacobian variant's vertex loss (0: the
+    /// paper's vertex loss alone; default 0.1). The vertex variant always trains without it.
+    #[arg(long)]
+    pub jacobian_loss: Option<f64>,
     /// Network sizes, as `train-identity --config` names them (`small`, `small-posed`,
     /// `small-authors`, `paper` or a NetsConfig JSON file such as the ablations in
     /// assets/configs); each variant's training takes them with its own variant. Default: the
@@ -85,6 +89,7 @@ impl EvalRunArgs {
             sampling: self.sampling,
             jacobian: self.jacobian,
             anchor_jitter: self.anchor_jitter,
+            jacobian_loss: self.jacobian_loss,
             nets: self.config,
             fresh: self.fresh,
             device: self.device.device,

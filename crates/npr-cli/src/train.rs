@@ -71,6 +71,10 @@ pub struct TrainArgs {
     /// none).
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
+    /// Weight of the per-face Jacobian term added to the vertex loss (Jacobian variant; 0: the
+    /// paper's vertex loss alone). Default: 0.1 for the Jacobian variant, 0 for the vertex one.
+    #[arg(long)]
+    pub jacobian_loss: Option<f64>,
     /// Seed of the initialization and the pose order (same seed, same model).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -167,6 +171,9 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
         lr_final: args.lr_final,
         seed: args.seed,
         anchor_jitter: args.anchor_jitter,
+        jacobian_loss: args
+            .jacobian_loss
+            .unwrap_or(TrainOptions::small(args.variant).jacobian_loss),
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {

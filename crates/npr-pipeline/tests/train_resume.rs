@@ -205,6 +205,25 @@ fn model_folder_round_trips_and_transfers_identically() {
     assert!(err.to_string().contains("not a model folder"), "{err}");
 }
 
+/// A run of `options` into `killed`, stopped after step 3 and resumed from its step-2
+/// checkpoint, ends with the weights of the uninterrupted run in `straight`.
+fn assert_killed_run_resumes_to(
+    data: &TransferSet,
+    options: TrainOptions,
+    straight: &Path,
+    killed: &Path,
+) {
+    Trainer::new(data, options, killed, false, &Device::Cpu)
+        .unwrap()
+        .run_until(3, &RUN, |_| {})
+        .unwrap();
+    let mut resumed = Trainer::new(data, options, killed, false, &Device::Cpu).unwrap();
+    assert_eq!(resumed.resumed_from(), 2);
+    resumed.run(&RUN, |_| {}).unwrap();
+    drop(resumed);
+    assert_eq!(weights(straight), weights(killed));
+}
+
 #[test]
 fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     let data = data();
@@ -228,15 +247,7 @@ fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
         .run(&RUN, |_| {})
         .unwrap();
     assert_ne!(weights(&plain), weights(&straight), "the jitter is used");
-    Trainer::new(&data, jittered, &killed, false, &Device::Cpu)
-        .unwrap()
-        .run_until(3, &RUN, |_| {})
-        .unwrap();
-    let mut resumed = Trainer::new(&data, jittered, &killed, false, &Device::Cpu).unwrap();
-    assert_eq!(resumed.resumed_from(), 2);
-    resumed.run(&RUN, |_| {}).unwrap();
-    drop(resumed);
-    assert_eq!(weights(&straight), weights(&killed));
+    assert_killed_run_resumes_to(&data, jittered, &straight, &killed);
     // A run with another jitter is not resumed from these checkpoints.
     let other = TrainOptions {
         anchor_jitter: 1.0,
@@ -259,6 +270,69 @@ fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     };
     let err = Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
     assert!(err.to_string().contains("anchor_jitter"), "{err}");
+}
+
+#[test]
+fn jacobian_loss_changes_training_and_resumes_bit_for_bit() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let plain = root.path().join("plain");
+    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
+    // The paper's vertex loss alone, against the default's vertex loss plus the term.
+    let opts = TrainOptions {
+        steps: 4,
+        jacobian_loss: 0.0,
+        ..options(Variant::Jacobian)
+    };
+    let weighted = TrainOptions {
+        jacobian_loss: TrainOptions::JACOBIAN_LOSS,
+        ..opts
+    };
+    // The first step starts from the same weights and pose: the term adds to its loss.
+    let first_loss = |options: TrainOptions, dir: &Path| {
+        let mut first = None;
+        Trainer::new(&data, options, dir, false, &Device::Cpu)
+            .unwrap()
+            .run(&RUN, |p| {
+                if let TrainProgress::Step { step: 1, loss, .. } = p {
+                    first = Some(loss);
+                }
+            })
+            .unwrap();
+        first.unwrap()
+    };
+    let (plain_loss, weighted_loss) = (first_loss(opts, &plain), first_loss(weighted, &straight));
+    assert!(
+        weighted_loss > plain_loss,
+        "{weighted_loss} against {plain_loss}"
+    );
+    assert_ne!(weights(&plain), weights(&straight), "the term is used");
+    assert_killed_run_resumes_to(&data, weighted, &straight, &killed);
+    let err = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PipelineError::ResumeMismatch {
+                field: "jacobian_loss",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    for bad in [
+        TrainOptions {
+            jacobian_loss: -1.0,
+            ..opts
+        },
+        TrainOptions {
+            jacobian_loss: 0.1,
+            ..options(Variant::Vertex)
+        },
+    ] {
+        let err =
+            Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
+        assert!(err.to_string().contains("jacobian_loss"), "{err}");
+    }
 }
 
 /// One run per output folder: a second trainer on a folder in use is refused with a message

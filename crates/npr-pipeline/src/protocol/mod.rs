@@ -107,6 +107,9 @@ pub struct Training {
     pub jacobian: Option<JacobianForm>,
     /// Gaussian jitter of the keypoint anchors during training, in applier length scales.
     pub anchor_jitter: f64,
+    /// Weight of the per-face Jacobian term of the Jacobian variant's training (`None`:
+    /// [`TrainOptions::small`]'s; the vertex variant always trains without it).
+    pub jacobian_loss: Option<f64>,
     /// The networks (`None`: [`TrainOptions::small`]'s); the variant is set per training.
     pub nets: Option<NetsConfig>,
     /// Retrain and refit from scratch instead of resuming or reusing what the output folder
@@ -123,6 +126,7 @@ impl Default for Training {
             sampling: None,
             jacobian: None,
             anchor_jitter: 0.0,
+            jacobian_loss: None,
             nets: None,
             fresh: false,
             device: DeviceChoice::Cpu,
@@ -142,6 +146,10 @@ impl Training {
             steps,
             seed: self.seed,
             anchor_jitter: self.anchor_jitter,
+            jacobian_loss: match variant {
+                Variant::Jacobian => self.jacobian_loss.unwrap_or(small.jacobian_loss),
+                Variant::Vertex => 0.0,
+            },
             ..small
         }
     }

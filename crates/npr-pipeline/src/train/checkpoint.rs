@@ -157,6 +157,11 @@ pub(super) fn check_resume(
             s.anchor_jitter.to_string(),
             o.anchor_jitter.to_string(),
         ),
+        (
+            "jacobian_loss",
+            s.jacobian_loss.to_string(),
+            o.jacobian_loss.to_string(),
+        ),
         ("adam", format!("{:?}", s.adam), format!("{:?}", o.adam)),
     ] {
         if a != b {

@@ -68,11 +68,13 @@ pub struct TrainSummary {
     pub train_seconds: f64,
 }
 
-/// A training example, prepared once: tokens, sampling plan and target vertices.
+/// A training example, prepared once: tokens, sampling plan, target vertices and, when the
+/// Jacobian term is on, the pose's own Jacobians `#F by 3 by 3`.
 struct Example {
     tokens: Tokens,
     plan: ExtractorPlan,
     target: Tensor,
+    jacobians: Option<Tensor>,
 }
 
 /// Trains one identity's [`PoseModel`] into an output folder:
@@ -86,6 +88,8 @@ pub struct Trainer {
     model: PoseModel,
     adam: Adam,
     examples: Vec<Example>,
+    /// `I − n nᵀ` of every source face at rest, `#F by 3 by 3`, when the Jacobian term is on.
+    tangent_projectors: Option<Tensor>,
     eval: Option<EvalSet>,
     ood_eval: Option<EvalSet>,
     out: PathBuf,
@@ -159,11 +163,16 @@ impl Trainer {
         if let (Some(dir), Some(state)) = (&latest, &state) {
             adam.load(&dir.join("adam.safetensors"), state.step)?;
         }
+        let with_jacobians = options.jacobian_loss > 0.0;
         let examples = train
             .poses()
             .iter()
-            .map(|pose| prepare_example(&model, pose, device))
+            .map(|pose| prepare_example(&model, pose, with_jacobians, device))
             .collect::<Result<Vec<_>>>()?;
+        // The template's own Jacobians relative to itself are the tangent projectors.
+        let tangent_projectors = with_jacobians
+            .then(|| face_jacobians(&model, model.source().prepared().mesh(), device))
+            .transpose()?;
         let eval = match data.held_out()? {
             Some(held_out) => Some(EvalSet::new(&model, &held_out, None)?),
             None => None,
@@ -178,6 +187,7 @@ impl Trainer {
             model,
             adam,
             examples,
+            tangent_projectors,
             eval,
             ood_eval,
             out: out.to_path_buf(),
@@ -279,7 +289,12 @@ impl Trainer {
                 return Ok(None);
             }
             let predicted = self.model.solve_output(&out, self.model.source())?;
-            let loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
+            let mut loss = (predicted - &ex.target)?.sqr()?.mean_all()?;
+            if let (Some(projectors), Some(truth)) = (&self.tangent_projectors, &ex.jacobians) {
+                let seen = out.matmul(projectors)?;
+                let jacobian_term = (seen - truth)?.sqr()?.mean_all()?;
+                loss = (loss + (jacobian_term * self.options.jacobian_loss)?)?;
+            }
             total = Some(match total {
                 Some(t) => (t + loss)?,
                 None => loss,
@@ -431,6 +446,7 @@ fn every(step: u64, period: u64) -> bool {
 fn prepare_example(
     model: &PoseModel,
     pose: &npr_geom::TriMesh,
+    with_jacobians: bool,
     device: &Device,
 ) -> Result<Example> {
     let prepared = model.source().prepared().prepare_pose(pose)?;
@@ -442,9 +458,29 @@ fn prepare_example(
         let mean = mean_point(&target);
         target.iter_mut().for_each(|p| *p -= mean);
     }
+    let jacobians = with_jacobians
+        .then(|| face_jacobians(model, &prepared, device))
+        .transpose()?;
     Ok(Example {
         tokens,
         plan,
         target: points_tensor(&target, device)?,
+        jacobians,
     })
+}
+
+/// The Jacobians `#F by 3 by 3` of `prepared_pose` (normalized source frame) relative to the
+/// source template, as g's face tokens carry them.
+fn face_jacobians(
+    model: &PoseModel,
+    prepared_pose: &npr_geom::TriMesh,
+    device: &Device,
+) -> Result<Tensor> {
+    let tokens = model.tokens(prepared_pose)?;
+    let faces = tokens.len();
+    Ok(Tensor::from_slice(
+        tokens.features(),
+        (faces, 3, 3),
+        device,
+    )?)
 }

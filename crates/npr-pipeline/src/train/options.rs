@@ -29,13 +29,23 @@ pub struct TrainOptions {
     /// tolerate a target whose parts sit a little elsewhere than the source's.
     #[serde(default)]
     pub anchor_jitter: f64,
+    /// Weight of a per-face Jacobian term added to the vertex loss of the Jacobian variant (0:
+    /// none, the paper's and the authors' loss): the mean over faces and entries of
+    /// `‖J_pred P_f − J_true‖²`, where `P_f = I − n_f n_fᵀ` keeps the part of h's Jacobian the
+    /// Poisson solve reads and `J_true` is the pose's own Jacobian relative to the template
+    /// (Neural Jacobian Fields' vertex-plus-Jacobian loss). The vertex loss after the solve
+    /// smooths away local errors such as a face mirrored within a limb; this term sees each face.
+    #[serde(default)]
+    pub jacobian_loss: f64,
 }
 
 impl TrainOptions {
     /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 6000
-    /// steps at 1e-3 decaying to 1e-4, batch 1. On the embedded body 6000 steps instead of 2000
-    /// cut held-out PMD by 34 % and out-of-distribution PMD by 20 % (two seeds; docs/results.md,
-    /// "Training budget"), in under ten minutes on an idle 2-core CPU.
+    /// steps at 1e-3 decaying to 1e-4, batch 1, and for the Jacobian variant the per-face
+    /// Jacobian term at weight [`TrainOptions::JACOBIAN_LOSS`]. On the embedded body 6000 steps
+    /// instead of 2000 cut held-out PMD by 34 % and out-of-distribution PMD by 20 % (two seeds;
+    /// docs/results.md, "Training budget"), in under ten minutes on an idle 2-core CPU; the
+    /// Jacobian term then cut both by more than half again ("The per-face Jacobian term").
     pub fn small(variant: Variant) -> Self {
         Self {
             config: NetsConfig::small_rest().with_variant(variant),
@@ -46,8 +56,17 @@ impl TrainOptions {
             adam: AdamConfig::default(),
             seed: 0,
             anchor_jitter: 0.0,
+            jacobian_loss: match variant {
+                Variant::Jacobian => Self::JACOBIAN_LOSS,
+                Variant::Vertex => 0.0,
+            },
         }
     }
+
+    /// The default weight of the per-face Jacobian term: of 0.01, 0.1, 0.3 and 1 on the
+    /// embedded body, 0.1 gave the lowest held-out and out-of-distribution PMD at 6000 steps
+    /// (docs/results.md, "The per-face Jacobian term").
+    pub const JACOBIAN_LOSS: f64 = 0.1;
 
     /// The learning rate of `step` (0-based).
     pub fn lr_at(&self, step: u64) -> f64 {
@@ -67,6 +86,25 @@ impl TrainOptions {
                 format!(
                     "{}: use 0 (none) or a positive number of length scales such as 0.5",
                     self.anchor_jitter
+                ),
+            );
+        }
+        if !(self.jacobian_loss >= 0.0 && self.jacobian_loss.is_finite()) {
+            return bad(
+                "jacobian_loss",
+                format!(
+                    "{}: use 0 (the vertex loss alone) or a positive weight such as 0.01",
+                    self.jacobian_loss
+                ),
+            );
+        }
+        if self.jacobian_loss > 0.0 && self.config.variant != Variant::Jacobian {
+            return bad(
+                "jacobian_loss",
+                format!(
+                    "{}: the {} variant predicts no Jacobians; use 0, or train the jacobian \
+                     variant",
+                    self.jacobian_loss, self.config.variant
                 ),
             );
         }
