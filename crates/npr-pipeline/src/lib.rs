@@ -7,7 +7,8 @@
 //!   prefactorized Poisson solver).
 //! - [`PoseModel`]: trained networks with their source template; extracts pose latents from
 //!   source poses and decodes them on any target; saved as a model folder.
-//! - [`Trainer`]: per-identity training (Eq. 2 / Eq. 4 losses, Adam with a cosine schedule,
+//! - [`Trainer`]: per-identity training (Eq. 2 / Eq. 4 losses, the latter with a per-face
+//!   Jacobian term by default; Adam with a cosine schedule,
 //!   seeded pose order), held-out evaluation, a JSON-lines log and atomic checkpoints from
 //!   which a killed run resumes with exactly the result of an uninterrupted one.
 //! - [`EvalSet`]: PMD of reconstructions and transfers against references, next to the

@@ -1,5 +1,6 @@
 //! Per-identity training of g and h (Sec. 3.3): Adam on the vertex loss after the Poisson solve
-//! (Eq. 4) or on the vertex variant's loss (Eq. 2), with periodic held-out evaluation, a JSON
+//! (Eq. 4, plus the per-face Jacobian term of [`TrainOptions::jacobian_loss`]) or on the vertex
+//! variant's loss (Eq. 2), with periodic held-out evaluation, a JSON
 //! lines log, and atomic checkpoints from which a killed run resumes bit for bit.
 //!
 //! By concern: [`TrainOptions`] and [`RunOptions`] (`options.rs`), the checkpoints and the
