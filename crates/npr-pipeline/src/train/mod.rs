@@ -172,7 +172,7 @@ impl Trainer {
             .collect::<Result<Vec<_>>>()?;
         // The template's own Jacobians relative to itself are the tangent projectors.
         let tangent_projectors = with_jacobians
-            .then(|| face_jacobians(&model, model.source().prepared().mesh(), device))
+            .then(|| jacobians_of(&model.tokens(model.source().prepared().mesh())?, device))
             .transpose()?;
         let eval = match data.held_out()? {
             Some(held_out) => Some(EvalSet::new(&model, &held_out, None)?),
@@ -460,7 +460,7 @@ fn prepare_example(
         target.iter_mut().for_each(|p| *p -= mean);
     }
     let jacobians = with_jacobians
-        .then(|| face_jacobians(model, &prepared, device))
+        .then(|| jacobians_of(&tokens, device))
         .transpose()?;
     Ok(Example {
         tokens,
@@ -470,18 +470,12 @@ fn prepare_example(
     })
 }
 
-/// The Jacobians `#F by 3 by 3` of `prepared_pose` (normalized source frame) relative to the
-/// source template, as g's face tokens carry them.
-fn face_jacobians(
-    model: &PoseModel,
-    prepared_pose: &npr_geom::TriMesh,
-    device: &Device,
-) -> Result<Tensor> {
-    let tokens = model.tokens(prepared_pose)?;
-    let faces = tokens.len();
+/// The Jacobians `#F by 3 by 3` that face tokens carry (of their pose relative to the source
+/// template).
+fn jacobians_of(tokens: &Tokens, device: &Device) -> Result<Tensor> {
     Ok(Tensor::from_slice(
         tokens.features(),
-        (faces, 3, 3),
+        (tokens.len(), 3, 3),
         device,
     )?)
 }
