@@ -15,6 +15,17 @@ use npr_nets::{
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
+/// `dims` values of a seeded normal distribution (candle's `Tensor::randn` draws from an unseeded
+/// generator, which made a test's outcome change from run to run).
+fn seeded_randn(std: f32, dims: &[usize], seed: u64) -> Tensor {
+    let normal = rand_distr::Normal::new(0f32, std).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let values: Vec<f32> = (0..dims.iter().product::<usize>())
+        .map(|_| rand_distr::Distribution::sample(&normal, &mut rng))
+        .collect();
+    Tensor::from_vec(values, dims, &Device::Cpu).unwrap()
+}
+
 use common::{fox_frame, max_abs, vertices_tensor};
 
 fn tokens_for(kind: Variant) -> (Tokens, Vec<DVec3>) {
@@ -329,7 +340,7 @@ fn measured_nets_with_live_head(seed: u64) -> (PoseNets, Vec<DVec3>) {
     {
         let vars = nets.varmap().data().lock().unwrap();
         let out = &vars["applier.out.weight"];
-        let live = Tensor::randn(0f32, 0.1, out.dims(), &Device::Cpu).unwrap();
+        let live = seeded_randn(0.1, out.dims(), seed);
         out.set(&live).unwrap();
     }
     (nets, queries)
@@ -427,8 +438,10 @@ fn polar_jacobians_start_at_the_identity_and_never_reflect() {
         {
             let vars = nets.varmap().data().lock().unwrap();
             let out = &vars["applier.out.weight"];
-            // A head far from the identity, as a badly extrapolated pose would drive it.
-            let live = Tensor::randn(0f32, 2.0, out.dims(), &Device::Cpu).unwrap();
+            // A head far from the identity, as a badly extrapolated pose would drive it. Its
+            // Jacobians share one large part across the queries, so whether the free form
+            // reflects depends on the draw: this seed's does (254 of the queries).
+            let live = seeded_randn(2.0, out.dims(), 9);
             out.set(&live).unwrap();
         }
         let negative = determinants(&nets).iter().filter(|&&d| d < 0.0).count();
@@ -601,7 +614,7 @@ fn transition_attention_between_widths_reaches_every_parameter() {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let layer = TransitionAttention::new(8, 12, NormKind::Layer, vb.pp("down")).unwrap();
-    let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (40, 8), &dev).unwrap()).unwrap();
+    let x = Var::from_tensor(&seeded_randn(1.0, &[40, 8], 1)).unwrap();
     let y = layer
         .forward(
             &x,
@@ -613,7 +626,7 @@ fn transition_attention_between_widths_reaches_every_parameter() {
         .unwrap();
     assert_eq!(y.dims(), [10, 12]);
     // The output is normalized, so weight it: a plain sum of squares has no gradient.
-    let weights = Tensor::randn(0f32, 1.0, (10, 12), &dev).unwrap();
+    let weights = seeded_randn(1.0, &[10, 12], 2);
     let grads = y
         .mul(&weights)
         .unwrap()
@@ -791,21 +804,14 @@ fn blocked_latent_gradient_matches_the_whole_graph() {
         {
             let vars = nets.varmap().data().lock().unwrap();
             let out = &vars["applier.out.weight"];
-            out.set(&Tensor::randn(0f32, 0.1, out.dims(), &Device::Cpu).unwrap())
-                .unwrap();
+            out.set(&seeded_randn(0.1, out.dims(), 21)).unwrap();
         }
         let latent = nets.extractor().extract(&tokens, 0).unwrap().detach();
         let queries: Vec<DVec3> = (0..npr_nets::QUERY_BLOCK + 700)
             .map(|i| queries[i % queries.len()] * (1.0 + 1e-3 * (i / queries.len()) as f64))
             .collect();
         let h = nets.applier();
-        let upstream = Tensor::randn(
-            0f32,
-            1.0,
-            h.infer(&latent, &queries).unwrap().dims(),
-            &Device::Cpu,
-        )
-        .unwrap();
+        let upstream = seeded_randn(1.0, h.infer(&latent, &queries).unwrap().dims(), 22);
         let blocked = h.latent_gradient(&latent, &queries, &upstream).unwrap();
 
         let (f, a, g) = (
