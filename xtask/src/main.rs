@@ -53,7 +53,7 @@ enum Task {
         /// Use the 1229-vertex topology notoes_collapse10pc instead of the 13380-vertex body.
         #[arg(long)]
         reduced: bool,
-        /// Write the embedded default (reduced, 128 + 128 training poses of the main and wide
+        /// Write the embedded default (reduced, 128 + 256 training poses of the main and wide
         /// samplers, 2 test identities × 16 test poses and × 16 out-of-distribution poses) into
         /// assets/body/.
         #[arg(long)]

@@ -23,7 +23,9 @@
 //! training pose collapse); half main and half wide poses cut that error 3× and lower the
 //! held-out error too, at the same steps (`docs/results.md`, "Pose coverage"), and 128 + 128
 //! instead of 64 + 64 poses lower both errors again by a seventh and a quarter ("Training
-//! knobs"). The wide
+//! knobs"); with the per-face Jacobian term, 128 + 256 instead of 128 + 128 keep the held-out
+//! error (mean of three seeds) and lower the out-of-distribution one by a sixth ("The per-face
+//! Jacobian term"). The wide
 //! training poses are drawn with their own seed, so the out-of-distribution set stays unseen,
 //! but it is then held out from a sampler the model was trained on: the check measures
 //! generalization to new poses of the wide ranges, no longer extrapolation beyond them.
@@ -46,7 +48,7 @@ use crate::{DataError, EvalPoses, PoseSet, Result, TransferSet};
 /// Training poses of the main sampler stored (the benchmark's first ones).
 pub const TRAIN_POSES: usize = 128;
 /// Training poses of the wide sampler ([`SamplerKind::Wide`]) stored after them.
-pub const TRAIN_WIDE_POSES: usize = 128;
+pub const TRAIN_WIDE_POSES: usize = 256;
 /// Seed of the wide training poses (not the benchmark's out-of-distribution seed).
 pub const TRAIN_WIDE_SEED: u64 = 0x7472_7764;
 /// Test poses stored per identity.
