@@ -10,23 +10,28 @@ use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
 use npr_nets::layers::{Neighbourhood, NormKind, Pooling, TransitionAttention};
 use npr_nets::{
     ExtractorConfig, FinalBlockKind, JacobianForm, NetsConfig, NetsError, PoseLatent, PoseNets,
-    SamplingFrame, Tokens, TransitionKind, Variant,
+    SamplingFrame, SeededInit, Tokens, TransitionKind, Variant,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
-/// `dims` values of a seeded normal distribution (candle's `Tensor::randn` draws from an unseeded
-/// generator, which made a test's outcome change from run to run).
-fn seeded_randn(std: f32, dims: &[usize], seed: u64) -> Tensor {
-    let normal = rand_distr::Normal::new(0f32, std).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let values: Vec<f32> = (0..dims.iter().product::<usize>())
-        .map(|_| rand_distr::Distribution::sample(&normal, &mut rng))
-        .collect();
-    Tensor::from_vec(values, dims, &Device::Cpu).unwrap()
-}
-
 use common::{fox_frame, max_abs, vertices_tensor};
+
+/// `dims` values of a normal distribution drawn from `seed` by the networks' own seeded
+/// initializer (candle's `Tensor::randn` draws from an unseeded generator, which made a test's
+/// outcome change from run to run).
+fn seeded_randn(std: f32, dims: &[usize], seed: u64) -> Tensor {
+    SeededInit::var_builder(&VarMap::new(), seed, &Device::Cpu)
+        .get_with_hints(
+            dims,
+            "randn",
+            candle_nn::Init::Randn {
+                mean: 0.0,
+                stdev: std.into(),
+            },
+        )
+        .unwrap()
+}
 
 fn tokens_for(kind: Variant) -> (Tokens, Vec<DVec3>) {
     let (template, pose) = fox_frame();
@@ -440,7 +445,7 @@ fn polar_jacobians_start_at_the_identity_and_never_reflect() {
             let out = &vars["applier.out.weight"];
             // A head far from the identity, as a badly extrapolated pose would drive it. Its
             // Jacobians share one large part across the queries, so whether the free form
-            // reflects depends on the draw: this seed's does (254 of the queries).
+            // reflects depends on the draw: this seed's does (575 of the queries).
             let live = seeded_randn(2.0, out.dims(), 9);
             out.set(&live).unwrap();
         }

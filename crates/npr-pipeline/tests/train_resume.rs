@@ -205,79 +205,84 @@ fn model_folder_round_trips_and_transfers_identically() {
     assert!(err.to_string().contains("not a model folder"), "{err}");
 }
 
-/// A run of `options` into `killed`, stopped after step 3 and resumed from its step-2
-/// checkpoint, ends with the weights of the uninterrupted run in `straight`.
-fn assert_killed_run_resumes_to(
+/// `changed` differs from `base` in the training option `field`. Both train 4 steps from the same
+/// initialization into `root`; the option must change the weights, a killed run of `changed`
+/// must resume bit for bit, and its checkpoints must refuse `other` naming `field`. Returns the
+/// first step's loss of `base` and of `changed`.
+fn assert_option_is_used_and_resumes(
     data: &TransferSet,
-    options: TrainOptions,
-    straight: &Path,
-    killed: &Path,
-) {
-    Trainer::new(data, options, killed, false, &Device::Cpu)
+    root: &Path,
+    (base, changed, other): (TrainOptions, TrainOptions, TrainOptions),
+    field: &str,
+) -> (f32, f32) {
+    let run = |options: TrainOptions, dir: &Path| {
+        let mut first = None;
+        Trainer::new(data, options, dir, false, &Device::Cpu)
+            .unwrap()
+            .run(&RUN, |p| {
+                if let TrainProgress::Step { step: 1, loss, .. } = p {
+                    first = Some(loss);
+                }
+            })
+            .unwrap();
+        first.unwrap()
+    };
+    let (plain, straight, killed) = (
+        root.join("plain"),
+        root.join("straight"),
+        root.join("killed"),
+    );
+    let losses = (run(base, &plain), run(changed, &straight));
+    assert_ne!(weights(&plain), weights(&straight), "{field} is used");
+    Trainer::new(data, changed, &killed, false, &Device::Cpu)
         .unwrap()
         .run_until(3, &RUN, |_| {})
         .unwrap();
-    let mut resumed = Trainer::new(data, options, killed, false, &Device::Cpu).unwrap();
+    let mut resumed = Trainer::new(data, changed, &killed, false, &Device::Cpu).unwrap();
     assert_eq!(resumed.resumed_from(), 2);
     resumed.run(&RUN, |_| {}).unwrap();
     drop(resumed);
-    assert_eq!(weights(straight), weights(killed));
+    assert_eq!(weights(&straight), weights(&killed));
+    match Trainer::new(data, other, &killed, false, &Device::Cpu).unwrap_err() {
+        PipelineError::ResumeMismatch { field: f, .. } => assert_eq!(f, field),
+        e => panic!("expected a resume mismatch on {field}, got {e}"),
+    }
+    losses
+}
+
+/// Each of `bad` is refused before training with an error naming `field`.
+fn assert_refused(data: &TransferSet, root: &Path, bad: &[TrainOptions], field: &str) {
+    for &options in bad {
+        let err = Trainer::new(data, options, &root.join("bad"), false, &Device::Cpu).unwrap_err();
+        assert!(err.to_string().contains(field), "{err}");
+    }
 }
 
 #[test]
 fn anchor_jitter_changes_training_and_resumes_bit_for_bit() {
     let data = data();
     let root = tempfile::tempdir().unwrap();
-    let plain = root.path().join("plain");
-    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
     let opts = TrainOptions {
         steps: 4,
         ..options(Variant::Jacobian)
     };
-    let jittered = TrainOptions {
-        anchor_jitter: 0.5,
+    let jitter = |anchor_jitter| TrainOptions {
+        anchor_jitter,
         ..opts
     };
-    Trainer::new(&data, opts, &plain, false, &Device::Cpu)
-        .unwrap()
-        .run(&RUN, |_| {})
-        .unwrap();
-    Trainer::new(&data, jittered, &straight, false, &Device::Cpu)
-        .unwrap()
-        .run(&RUN, |_| {})
-        .unwrap();
-    assert_ne!(weights(&plain), weights(&straight), "the jitter is used");
-    assert_killed_run_resumes_to(&data, jittered, &straight, &killed);
-    // A run with another jitter is not resumed from these checkpoints.
-    let other = TrainOptions {
-        anchor_jitter: 1.0,
-        ..opts
-    };
-    let err = Trainer::new(&data, other, &killed, false, &Device::Cpu).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PipelineError::ResumeMismatch {
-                field: "anchor_jitter",
-                ..
-            }
-        ),
-        "{err}"
+    assert_option_is_used_and_resumes(
+        &data,
+        root.path(),
+        (opts, jitter(0.5), jitter(1.0)),
+        "anchor_jitter",
     );
-    let bad = TrainOptions {
-        anchor_jitter: f64::NAN,
-        ..opts
-    };
-    let err = Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
-    assert!(err.to_string().contains("anchor_jitter"), "{err}");
+    assert_refused(&data, root.path(), &[jitter(f64::NAN)], "anchor_jitter");
 }
 
 #[test]
 fn jacobian_loss_changes_training_and_resumes_bit_for_bit() {
     let data = data();
     let root = tempfile::tempdir().unwrap();
-    let plain = root.path().join("plain");
-    let (straight, killed) = (root.path().join("straight"), root.path().join("killed"));
     // The paper's vertex loss alone, against the default's vertex loss plus the term.
     let opts = TrainOptions {
         steps: 4,
@@ -288,51 +293,31 @@ fn jacobian_loss_changes_training_and_resumes_bit_for_bit() {
         jacobian_loss: TrainOptions::JACOBIAN_LOSS,
         ..opts
     };
+    let (plain_loss, weighted_loss) = assert_option_is_used_and_resumes(
+        &data,
+        root.path(),
+        (opts, weighted, opts),
+        "jacobian_loss",
+    );
     // The first step starts from the same weights and pose: the term adds to its loss.
-    let first_loss = |options: TrainOptions, dir: &Path| {
-        let mut first = None;
-        Trainer::new(&data, options, dir, false, &Device::Cpu)
-            .unwrap()
-            .run(&RUN, |p| {
-                if let TrainProgress::Step { step: 1, loss, .. } = p {
-                    first = Some(loss);
-                }
-            })
-            .unwrap();
-        first.unwrap()
-    };
-    let (plain_loss, weighted_loss) = (first_loss(opts, &plain), first_loss(weighted, &straight));
     assert!(
         weighted_loss > plain_loss,
         "{weighted_loss} against {plain_loss}"
     );
-    assert_ne!(weights(&plain), weights(&straight), "the term is used");
-    assert_killed_run_resumes_to(&data, weighted, &straight, &killed);
-    let err = Trainer::new(&data, opts, &killed, false, &Device::Cpu).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PipelineError::ResumeMismatch {
-                field: "jacobian_loss",
-                ..
-            }
-        ),
-        "{err}"
+    let vertex_with_term = TrainOptions {
+        jacobian_loss: 0.1,
+        ..options(Variant::Vertex)
+    };
+    let negative = TrainOptions {
+        jacobian_loss: -1.0,
+        ..opts
+    };
+    assert_refused(
+        &data,
+        root.path(),
+        &[negative, vertex_with_term],
+        "jacobian_loss",
     );
-    for bad in [
-        TrainOptions {
-            jacobian_loss: -1.0,
-            ..opts
-        },
-        TrainOptions {
-            jacobian_loss: 0.1,
-            ..options(Variant::Vertex)
-        },
-    ] {
-        let err =
-            Trainer::new(&data, bad, &root.path().join("bad"), false, &Device::Cpu).unwrap_err();
-        assert!(err.to_string().contains("jacobian_loss"), "{err}");
-    }
 }
 
 /// One run per output folder: a second trainer on a folder in use is refused with a message
