@@ -4,6 +4,8 @@
 //! itself) and a small network's gradients against central finite differences in f64.
 
 use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{Init, VarMap};
+use npr_nets::SeededInit;
 
 fn values(t: &Tensor) -> Vec<f64> {
     t.flatten_all().unwrap().to_vec1::<f64>().unwrap()
@@ -85,12 +87,25 @@ fn loss(x: &Tensor, w: &Tensor, b: &Tensor) -> Tensor {
 #[test]
 fn network_gradients_match_finite_differences() {
     let dev = Device::Cpu;
-    let x = Tensor::randn(0.0, 1.0, (7, 5), &dev)
+    // Seeded draws (candle's `Tensor::randn` is not seedable): a draw with a pre-activation
+    // within `eps` of ReLU's kink would fail the comparison, so the test must not change per run.
+    let vb = SeededInit::var_builder(&VarMap::new(), 4, &dev);
+    let randn = |name: &str, std: f64, dims: &[usize]| {
+        vb.get_with_hints(
+            dims,
+            name,
+            Init::Randn {
+                mean: 0.0,
+                stdev: std,
+            },
+        )
         .unwrap()
         .to_dtype(DType::F64)
-        .unwrap();
-    let w = Var::from_tensor(&Tensor::randn(0.0, 0.5, (4, 5), &dev).unwrap()).unwrap();
-    let b = Var::from_tensor(&Tensor::randn(0.0, 0.5, 4, &dev).unwrap()).unwrap();
+        .unwrap()
+    };
+    let x = randn("x", 1.0, &[7, 5]);
+    let w = Var::from_tensor(&randn("w", 0.5, &[4, 5])).unwrap();
+    let b = Var::from_tensor(&randn("b", 0.5, &[4])).unwrap();
     let g = loss(&x, w.as_tensor(), b.as_tensor()).backward().unwrap();
     let (gw, gb) = (values(g.get(&w).unwrap()), values(g.get(&b).unwrap()));
     let eps = 1e-6;

@@ -260,8 +260,13 @@ mod tests {
     fn fused_op_matches_candles_convolution() -> Result<()> {
         let dev = Device::Cpu;
         let varmap = candle_nn::VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
-        let x = Tensor::randn(0f32, 1.0, (2, 5, 13, 11), &dev)?;
+        // Seeded weights and inputs (candle's own generator is not seedable), so the comparison
+        // sees the same numbers on every run.
+        let vb = npr_nets::SeededInit::var_builder(&varmap, 6, &dev);
+        let randn = |name: &str, mean: f64, dims: &[usize]| {
+            vb.get_with_hints(dims, name, candle_nn::Init::Randn { mean, stdev: 1.0 })
+        };
+        let x = randn("x", 0.0, &[2, 5, 13, 11])?;
         for (i, (kernel, stride, padding)) in [
             ((1, 1), 1, Padding::Valid),
             ((3, 3), 1, Padding::Valid),
@@ -281,7 +286,8 @@ mod tests {
             ConvLayer::new(5, 7, kernel, stride, padding, vb.pp(format!("l{i}")))?;
             for (name, value) in [("beta", 0.3f32), ("mean", -0.2), ("var", 0.5)] {
                 let var = varmap.data().lock().unwrap()[&format!("l{i}.{name}")].clone();
-                var.set(&Tensor::randn(value, 0.1, 7, &dev)?.abs()?)?;
+                let spread = randn(&format!("spread.l{i}.{name}"), 0.0, &[7])?;
+                var.set(&spread.affine(0.1, value as f64)?.abs()?)?;
             }
             let layer = ConvLayer::new(5, 7, kernel, stride, padding, vb.pp(format!("l{i}")))?;
             let fused = layer.forward(&x)?;
