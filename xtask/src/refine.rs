@@ -18,6 +18,10 @@ pub struct RefineArgs {
     /// printed weights are 1,1,5e-2).
     #[arg(long, value_parser = parse_weights)]
     pub refine_weights: Option<[f64; 3]>,
+    /// Seed of the α fits (α's initialization and the latents of each step); a fit with
+    /// another seed is another fit, stored in place of the one before.
+    #[arg(long, default_value_t = 0)]
+    pub refine_seed: u64,
 }
 
 fn parse_weights(s: &str) -> Result<[f64; 3], String> {
@@ -38,6 +42,7 @@ impl RefineArgs {
             steps: self.refine_steps,
             lr: self.refine_lr,
             weights: self.refine_weights,
+            seed: self.refine_seed,
         })
     }
 }

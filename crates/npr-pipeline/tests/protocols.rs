@@ -158,6 +158,7 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
             steps: 2,
             lr: None,
             weights: None,
+            seed: 0,
         }),
         refine_identities: Some(vec![0, 2]),
     };
@@ -338,6 +339,7 @@ fn animal_protocol_splits_held_out_and_training_poses() {
             steps: 2,
             lr: None,
             weights: None,
+            seed: 0,
         }),
     };
     let dir = tempfile::tempdir().unwrap();
@@ -563,6 +565,7 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
             steps: 2,
             lr: None,
             weights: None,
+            seed: 0,
         }),
         generated: Some(GeneratedPoses {
             // g samples at rest (`training()`).

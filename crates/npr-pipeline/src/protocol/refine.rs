@@ -20,6 +20,8 @@ pub struct RefineSettings {
     pub lr: Option<f64>,
     /// λ_lap, λ_edge and λ_reg (`None`: the defaults).
     pub weights: Option<[f64; 3]>,
+    /// Seed of α's initialization and of each step's latents ([`FitOptions::seed`]).
+    pub seed: u64,
 }
 
 impl RefineSettings {
@@ -27,6 +29,7 @@ impl RefineSettings {
     pub fn fit_options(&self, nets: &NetsConfig) -> FitOptions {
         let mut options = FitOptions::for_nets(nets);
         options.steps = self.steps;
+        options.seed = self.seed;
         if let Some(lr) = self.lr {
             options.lr = lr;
         }
@@ -95,4 +98,36 @@ pub fn fit_or_reuse(
         )));
     }
     Ok((fitted.refinement, Some(seconds)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each set field replaces the default fit's value; unset ones keep it.
+    #[test]
+    fn settings_override_the_default_fit() {
+        let nets = NetsConfig::small();
+        let defaults = FitOptions::for_nets(&nets);
+        let plain = RefineSettings {
+            steps: defaults.steps,
+            lr: None,
+            weights: None,
+            seed: defaults.seed,
+        };
+        assert_eq!(plain.fit_options(&nets), defaults);
+        let set = RefineSettings {
+            steps: 7,
+            lr: Some(3e-4),
+            weights: Some([0.5, 2.0, 1e-3]),
+            seed: 5,
+        }
+        .fit_options(&nets);
+        assert_eq!((set.steps, set.lr, set.seed), (7, 3e-4, 5));
+        assert_eq!(
+            [set.loss.lap, set.loss.edge, set.loss.reg],
+            [0.5, 2.0, 1e-3]
+        );
+        assert_eq!((set.batch, set.refiner), (defaults.batch, defaults.refiner));
+    }
 }
