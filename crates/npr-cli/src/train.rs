@@ -72,7 +72,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
     /// Weight of the per-face Jacobian term added to the vertex loss (Jacobian variant; 0: the
-    /// paper's vertex loss alone). Default: 0.1 for the Jacobian variant, 0 for the vertex one.
+    /// paper's vertex loss alone). Default: 1 for the Jacobian variant, 0 for the vertex one.
     #[arg(long)]
     pub jacobian_loss: Option<f64>,
     /// Seed of the initialization and the pose order (same seed, same model).

@@ -63,10 +63,12 @@ impl TrainOptions {
         }
     }
 
-    /// The default weight of the per-face Jacobian term: of 0.01, 0.1, 0.3 and 1 on the
-    /// embedded body, 0.1 gave the lowest held-out and out-of-distribution PMD at 6000 steps
+    /// The default weight of the per-face Jacobian term. On the embedded body's 384 poses at
+    /// 6000 steps 1 and 0.1 give about the same held-out and out-of-distribution PMD (1 a little
+    /// lower on the seeds' mean); on horse → elephant 1 cuts the held-out PMD from 0.85× to 0.56×
+    /// no transfer (0.3, 3 and 10: 0.67×, 0.59×, 0.55×), on cat → lion's held-out poses by 7 %
     /// (docs/results.md, "The per-face Jacobian term").
-    pub const JACOBIAN_LOSS: f64 = 0.1;
+    pub const JACOBIAN_LOSS: f64 = 1.0;
 
     /// The learning rate of `step` (0-based).
     pub fn lr_at(&self, step: u64) -> f64 {
