@@ -3,9 +3,11 @@
 //! sums exactly (one consumer, several consumers, subtraction, broadcasts, a tensor used by
 //! itself) and a small network's gradients against central finite differences in f64.
 
+mod common;
+
 use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{Init, VarMap};
-use npr_nets::SeededInit;
+
+use common::seeded_randn;
 
 fn values(t: &Tensor) -> Vec<f64> {
     t.flatten_all().unwrap().to_vec1::<f64>().unwrap()
@@ -89,23 +91,12 @@ fn network_gradients_match_finite_differences() {
     let dev = Device::Cpu;
     // Seeded draws (candle's `Tensor::randn` is not seedable): a draw with a pre-activation
     // within `eps` of ReLU's kink would fail the comparison, so the test must not change per run.
-    let vb = SeededInit::var_builder(&VarMap::new(), 4, &dev);
-    let randn = |name: &str, std: f64, dims: &[usize]| {
-        vb.get_with_hints(
-            dims,
-            name,
-            Init::Randn {
-                mean: 0.0,
-                stdev: std,
-            },
-        )
-        .unwrap()
-        .to_dtype(DType::F64)
-        .unwrap()
+    let randn = |std: f32, dims: &[usize], seed: u64| {
+        seeded_randn(std, dims, seed).to_dtype(DType::F64).unwrap()
     };
-    let x = randn("x", 1.0, &[7, 5]);
-    let w = Var::from_tensor(&randn("w", 0.5, &[4, 5])).unwrap();
-    let b = Var::from_tensor(&randn("b", 0.5, &[4])).unwrap();
+    let x = randn(1.0, &[7, 5], 4);
+    let w = Var::from_tensor(&randn(0.5, &[4, 5], 5)).unwrap();
+    let b = Var::from_tensor(&randn(0.5, &[4], 6)).unwrap();
     let g = loss(&x, w.as_tensor(), b.as_tensor()).backward().unwrap();
     let (gw, gb) = (values(g.get(&w).unwrap()), values(g.get(&b).unwrap()));
     let eps = 1e-6;

@@ -10,28 +10,12 @@ use npr_geom::sampling::{KnnIndex, farthest_point_sampling};
 use npr_nets::layers::{Neighbourhood, NormKind, Pooling, TransitionAttention};
 use npr_nets::{
     ExtractorConfig, FinalBlockKind, JacobianForm, NetsConfig, NetsError, PoseLatent, PoseNets,
-    SamplingFrame, SeededInit, Tokens, TransitionKind, Variant,
+    SamplingFrame, Tokens, TransitionKind, Variant,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
-use common::{fox_frame, max_abs, vertices_tensor};
-
-/// `dims` values of a normal distribution drawn from `seed` by the networks' own seeded
-/// initializer (candle's `Tensor::randn` draws from an unseeded generator, which made a test's
-/// outcome change from run to run).
-fn seeded_randn(std: f32, dims: &[usize], seed: u64) -> Tensor {
-    SeededInit::var_builder(&VarMap::new(), seed, &Device::Cpu)
-        .get_with_hints(
-            dims,
-            "randn",
-            candle_nn::Init::Randn {
-                mean: 0.0,
-                stdev: std.into(),
-            },
-        )
-        .unwrap()
-}
+use common::{fox_frame, max_abs, seeded_randn, vertices_tensor};
 
 fn tokens_for(kind: Variant) -> (Tokens, Vec<DVec3>) {
     let (template, pose) = fox_frame();

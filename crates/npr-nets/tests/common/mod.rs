@@ -4,9 +4,11 @@
 
 use std::path::PathBuf;
 
-use candle_core::Tensor;
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
 use npr_geom::{DVec3, TriMesh, UnitCubeTransform};
 use npr_io::gltf::GltfAsset;
+use npr_nets::SeededInit;
 
 /// The Fox template and one posed frame (Walk clip), both normalized by the template's box.
 pub fn fox_frame() -> (TriMesh, TriMesh) {
@@ -66,5 +68,21 @@ pub fn max_abs(t: &Tensor) -> f64 {
         .max(0)
         .unwrap()
         .to_scalar()
+        .unwrap()
+}
+
+/// `dims` values of a normal distribution drawn from `seed` by the networks' own seeded
+/// initializer (candle's `Tensor::randn` draws from an unseeded generator, which made a test's
+/// outcome change from run to run).
+pub fn seeded_randn(std: f32, dims: &[usize], seed: u64) -> Tensor {
+    SeededInit::var_builder(&VarMap::new(), seed, &Device::Cpu)
+        .get_with_hints(
+            dims,
+            "randn",
+            candle_nn::Init::Randn {
+                mean: 0.0,
+                stdev: std.into(),
+            },
+        )
         .unwrap()
 }

@@ -67,7 +67,7 @@ impl TrainOptions {
     /// 6000 steps 1 and 0.1 give about the same held-out and out-of-distribution PMD (1 a little
     /// lower on the seeds' mean); on horse → elephant 1 cuts the held-out PMD from 0.85× to 0.56×
     /// no transfer (0.3, 3 and 10: 0.67×, 0.59×, 0.55×), on cat → lion's held-out poses by 7 %
-    /// (docs/results.md, "The per-face Jacobian term").
+    /// (docs/results.md, "The term's weight across species").
     pub const JACOBIAN_LOSS: f64 = 1.0;
 
     /// The learning rate of `step` (0-based).
