@@ -66,7 +66,8 @@ pub struct EvalRunArgs {
     #[arg(long, default_value_t = 0.0)]
     pub anchor_jitter: f64,
     /// Weight of the per-face Jacobian term added to the Jacobian variant's vertex loss (0: the
-    /// paper's vertex loss alone; default 0.1). The vertex variant always trains without it.
+    /// paper's vertex loss alone; default: `TrainOptions::JACOBIAN_LOSS`, 1). The vertex variant
+    /// always trains without it.
     #[arg(long)]
     pub jacobian_loss: Option<f64>,
     /// Network sizes, as `train-identity --config` names them (`small`, `small-posed`,

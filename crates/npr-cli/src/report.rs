@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use npr_data::{InputKind, PoseFileOptions, input_stem, open_poses};
 use npr_geom::normalize::normalize_unit_cube;
 use npr_geom::ops::{
     FaceGradients, FaceJacobians, GradLayout, MassKind, cotmatrix, double_area, face_centroids,
@@ -20,8 +21,9 @@ use crate::{ensure_dir, timed};
 /// Options of `npr report`.
 #[derive(Args, Debug)]
 pub struct ReportArgs {
-    /// Meshes to inspect (.obj, .glb or .gltf; the repository bundles two characters in
-    /// assets/gltf).
+    /// Meshes to inspect: .obj, .glb or .gltf files (the repository bundles two characters in
+    /// assets/gltf), .poseset(.gz) pose caches or folders of OBJ poses with their template.obj
+    /// (the template is reported, then how far its poses move from it).
     #[arg(required = true)]
     meshes: Vec<PathBuf>,
     /// Folder for the cleaned, normalized meshes and their keypoints.
@@ -60,14 +62,30 @@ pub fn run(args: &ReportArgs) -> Result<()> {
     Ok(())
 }
 
+/// What an input holds besides its rest mesh: nothing, animation clips, or poses.
+enum Motion {
+    Still,
+    Clips(Box<GltfAsset>),
+    Poses(Vec<TriMesh>),
+}
+
+/// Reads a mesh file, a pose cache or a folder of OBJ poses as a rest mesh and its motion.
+fn load(path: &Path) -> Result<(TriMesh, Motion)> {
+    Ok(match InputKind::of(path)? {
+        InputKind::PoseCache { .. } | InputKind::ObjFolder => {
+            let (template, poses) = open_poses(path, &PoseFileOptions::default())?.into_parts();
+            (template, Motion::Poses(poses))
+        }
+        InputKind::Mesh(_) => match open_mesh_file(path)? {
+            MeshFile::Obj(mesh) => (mesh, Motion::Still),
+            MeshFile::Gltf(asset) => (asset.rest_mesh()?, Motion::Clips(asset)),
+        },
+    })
+}
+
 fn report_one(path: &Path, args: &ReportArgs) -> Result<()> {
-    let (loaded, ms) = timed(|| -> Result<(TriMesh, Option<GltfAsset>)> {
-        Ok(match open_mesh_file(path)? {
-            MeshFile::Obj(mesh) => (mesh, None),
-            MeshFile::Gltf(asset) => (asset.rest_mesh()?, Some(*asset)),
-        })
-    });
-    let (mesh, asset) = loaded?;
+    let (loaded, ms) = timed(|| load(path));
+    let (mesh, motion) = loaded?;
     println!("== {} (loaded in {ms:.1} ms)", path.display());
 
     let options = ValidationOptions::default();
@@ -103,13 +121,45 @@ fn report_one(path: &Path, args: &ReportArgs) -> Result<()> {
     operator_summary(&normalized)?;
     keypoint_summary(&normalized, args.keypoints)?;
 
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
+    let stem = input_stem(path);
     let out_mesh = args.out.join(format!("{stem}.normalized.obj"));
     write_obj(&out_mesh, &normalized)?;
     println!("  wrote {}", out_mesh.display());
 
-    if let Some(asset) = asset {
-        animation_summary(&asset, &cleaned, &transform, &normalized, args, stem)?;
+    let frame = PoseFrame {
+        cleaned: &cleaned,
+        transform: &transform,
+        normalized: &normalized,
+    };
+    match motion {
+        Motion::Still => {}
+        Motion::Clips(asset) => {
+            let clips = asset.clips();
+            if clips.is_empty() {
+                println!("  no animation clips");
+            }
+            for clip in &clips {
+                let frames = asset
+                    .sample_clip(clip.index, args.frames.max(1))
+                    .with_context(|| format!("sampling clip {}", clip.name))?;
+                let label = format!(
+                    "clip '{}' ({:.2} s, {} frames)",
+                    clip.name,
+                    clip.duration,
+                    frames.len()
+                );
+                let last = args
+                    .out
+                    .join(format!("{stem}.{}.last-frame.obj", sanitize(&clip.name)));
+                motion_summary(&label, &frames, &frame, &last)?;
+            }
+        }
+        Motion::Poses(poses) if poses.is_empty() => println!("  no poses"),
+        Motion::Poses(poses) => {
+            let label = format!("{} poses", poses.len());
+            let last = args.out.join(format!("{stem}.last-pose.obj"));
+            motion_summary(&label, &poses, &frame, &last)?;
+        }
     }
     Ok(())
 }
@@ -190,64 +240,48 @@ fn keypoint_summary(mesh: &TriMesh, k: usize) -> Result<()> {
     Ok(())
 }
 
-/// Samples every clip, cleans and normalizes each frame like the rest mesh, and reports how far
-/// it moves from the rest pose (vertex displacement and Jacobian deviation from the rest one).
-fn animation_summary(
-    asset: &GltfAsset,
-    cleaned: &npr_geom::CleanedMesh,
-    transform: &npr_geom::UnitCubeTransform,
-    normalized: &TriMesh,
-    args: &ReportArgs,
-    stem: &str,
-) -> Result<()> {
-    let clips = asset.clips();
-    if clips.is_empty() {
-        println!("  no animation clips");
-        return Ok(());
+/// The rest mesh as reported: cleaned (with the map that replays the cleaning on a pose), the
+/// transform into the unit cube, and the result.
+struct PoseFrame<'a> {
+    cleaned: &'a npr_geom::CleanedMesh,
+    transform: &'a npr_geom::UnitCubeTransform,
+    normalized: &'a TriMesh,
+}
+
+/// Cleans and normalizes each frame (a clip's samples or a pose set's poses) like the rest mesh,
+/// reports how far they move from the rest pose (vertex displacement and Jacobian deviation from
+/// the rest one) and writes the last one to `last`.
+fn motion_summary(label: &str, frames: &[TriMesh], rest: &PoseFrame, last: &Path) -> Result<()> {
+    let grads = FaceGradients::new(rest.normalized)?;
+    let rest_j = FaceJacobians::of_pose(&grads, rest.normalized)?;
+    let mut max_disp: f64 = 0.0;
+    let mut mean_dev = 0.0;
+    let mut last_pose = None;
+    for frame in frames {
+        let pose = rest.transform.apply_mesh(&rest.cleaned.map.apply(frame)?)?;
+        let disp = pose
+            .positions()
+            .iter()
+            .zip(rest.normalized.positions())
+            .fold(0.0f64, |a, (p, q)| a.max(p.distance(*q)));
+        max_disp = max_disp.max(disp);
+        let j = FaceJacobians::of_pose(&grads, &pose)?;
+        let dev: f64 = j
+            .per_face()
+            .iter()
+            .zip(rest_j.per_face())
+            .map(|(a, b)| frobenius_distance(a, b))
+            .sum::<f64>()
+            / j.face_count() as f64;
+        mean_dev += dev / frames.len() as f64;
+        last_pose = Some(pose);
     }
-    let grads = FaceGradients::new(normalized)?;
-    let rest_j = FaceJacobians::of_pose(&grads, normalized)?;
-    for clip in &clips {
-        let frames = asset
-            .sample_clip(clip.index, args.frames.max(1))
-            .with_context(|| format!("sampling clip {}", clip.name))?;
-        let mut max_disp: f64 = 0.0;
-        let mut mean_dev = 0.0;
-        for frame in &frames {
-            let pose = transform.apply_mesh(&cleaned.map.apply(frame)?)?;
-            let disp = pose
-                .positions()
-                .iter()
-                .zip(normalized.positions())
-                .fold(0.0f64, |a, (p, q)| a.max(p.distance(*q)));
-            max_disp = max_disp.max(disp);
-            let j = FaceJacobians::of_pose(&grads, &pose)?;
-            let dev: f64 = j
-                .per_face()
-                .iter()
-                .zip(rest_j.per_face())
-                .map(|(a, b)| frobenius_distance(a, b))
-                .sum::<f64>()
-                / j.face_count() as f64;
-            mean_dev += dev / frames.len() as f64;
-        }
-        let last = frames
-            .last()
-            .map(|f| transform.apply_mesh(&cleaned.map.apply(f)?))
-            .transpose()?;
-        if let Some(last) = last {
-            let file = args
-                .out
-                .join(format!("{stem}.{}.last-frame.obj", sanitize(&clip.name)));
-            write_obj(&file, &last)?;
-        }
-        println!(
-            "  clip '{}' ({:.2} s, {} frames): max vertex displacement {max_disp:.4} (unit cube), mean ‖J − J_rest‖_F {mean_dev:.4}",
-            clip.name,
-            clip.duration,
-            frames.len()
-        );
+    if let Some(pose) = last_pose {
+        write_obj(last, &pose)?;
     }
+    println!(
+        "  {label}: max vertex displacement {max_disp:.4} (unit cube), mean ‖J − J_rest‖_F {mean_dev:.4}"
+    );
     Ok(())
 }
 

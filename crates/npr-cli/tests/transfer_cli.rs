@@ -2,7 +2,9 @@
 //! the weights): outputs per target and sequence, and friendly errors.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
+use common::npr;
 
 use candle_core::Device;
 use npr_nets::{NetsConfig, PoseNets};
@@ -24,14 +26,6 @@ fn model_dir(root: &Path) -> PathBuf {
     let dir = root.join("model");
     model.save(&dir).unwrap();
     dir
-}
-
-fn npr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_npr"))
-        .args(args)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .unwrap()
 }
 
 #[test]
