@@ -18,6 +18,10 @@ pub struct RefineArgs {
     /// printed weights are 1,1,5e-2).
     #[arg(long, value_parser = parse_weights)]
     pub refine_weights: Option<[f64; 3]>,
+    /// λ_thick of the α fits: the weight of the thickness term, which keeps the two sheets of
+    /// thin parts (ears) from passing through each other (not in the paper; default 0).
+    #[arg(long)]
+    pub refine_thick: Option<f64>,
     /// Seed of the α fits (α's initialization and the latents of each step); a fit with
     /// another seed is another fit, stored in place of the one before.
     #[arg(long, default_value_t = 0)]
@@ -42,6 +46,7 @@ impl RefineArgs {
             steps: self.refine_steps,
             lr: self.refine_lr,
             weights: self.refine_weights,
+            thick: self.refine_thick,
             seed: self.refine_seed,
         })
     }

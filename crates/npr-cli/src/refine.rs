@@ -40,6 +40,11 @@ pub struct RefineArgs {
     /// summed terms where ours are means, see docs/results.md).
     #[arg(long)]
     reg: Option<f64>,
+    /// λ_thick, the weight of the thickness term: it keeps the two sheets of the target's thin
+    /// parts (an ear, a flap) from passing through each other (not in the paper; default 0,
+    /// which leaves its loss as printed).
+    #[arg(long)]
+    thick: Option<f64>,
     /// Seed of α's initialization and of the batches.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -72,6 +77,9 @@ pub fn run(args: &RefineArgs) -> Result<()> {
     };
     if let Some(reg) = args.reg {
         options.loss.reg = reg;
+    }
+    if let Some(thick) = args.thick {
+        options.loss.thick = thick;
     }
     println!(
         "model {} ({} variant), {} training poses, {} steps of batch {} at lr {:e}",
@@ -107,8 +115,8 @@ pub fn run(args: &RefineArgs) -> Result<()> {
                 |p| {
                     bar.set_position(p.step);
                     bar.set_message(format!(
-                        "lap {:.3e} edge {:.3e} reg {:.3e}",
-                        p.terms.lap, p.terms.edge, p.terms.reg
+                        "lap {:.3e} edge {:.3e} reg {:.3e} thick {:.3e}",
+                        p.terms.lap, p.terms.edge, p.terms.reg, p.terms.thick
                     ));
                 },
             )

@@ -1,4 +1,5 @@
-//! Generated meshes for tests and benchmarks: closed tori and open grids of any resolution.
+//! Generated meshes for tests and benchmarks: closed tori, closed thin slabs and open grids of
+//! any resolution.
 //!
 //! Outputs: `V  #V by 3`, `F  #F by 3`, counter-clockwise seen from outside.
 
@@ -75,6 +76,53 @@ pub fn grid(nx: usize, ny: usize) -> Result<TriMesh> {
     TriMesh::new(format!("grid {nx}x{ny}"), positions, faces)
 }
 
+/// A closed box `size × size × thickness` with a corner at the origin, its two large sides
+/// (z = 0 and z = `thickness`) each `n × n` quads of two triangles, its four rim sides one quad
+/// deep: `2 (n + 1)²` vertices, `4 n² + 8 n` faces. A thin part (an ear, a flap) when
+/// `thickness` is small against `size`.
+pub fn slab(n: usize, size: f64, thickness: f64) -> Result<TriMesh> {
+    let mut positions = Vec::with_capacity(2 * (n + 1) * (n + 1));
+    for z in [0.0, thickness] {
+        for j in 0..=n {
+            for i in 0..=n {
+                let (x, y) = (i as f64 / n as f64, j as f64 / n as f64);
+                positions.push(DVec3::new(size * x, size * y, z));
+            }
+        }
+    }
+    let at =
+        |layer: usize, i: usize, j: usize| (layer * (n + 1) * (n + 1) + j * (n + 1) + i) as u32;
+    let mut faces = Vec::with_capacity(4 * n * n + 8 * n);
+    let mut quad = |a: u32, b: u32, c: u32, d: u32| {
+        faces.push([a, b, c]);
+        faces.push([a, c, d]);
+    };
+    for j in 0..n {
+        for i in 0..n {
+            // The bottom seen from below (normal −z), the top from above (+z).
+            quad(
+                at(0, i, j),
+                at(0, i, j + 1),
+                at(0, i + 1, j + 1),
+                at(0, i + 1, j),
+            );
+            quad(
+                at(1, i, j),
+                at(1, i + 1, j),
+                at(1, i + 1, j + 1),
+                at(1, i, j + 1),
+            );
+        }
+    }
+    for k in 0..n {
+        quad(at(0, k, 0), at(0, k + 1, 0), at(1, k + 1, 0), at(1, k, 0));
+        quad(at(0, n, k), at(0, n, k + 1), at(1, n, k + 1), at(1, n, k));
+        quad(at(0, k + 1, n), at(0, k, n), at(1, k, n), at(1, k + 1, n));
+        quad(at(0, 0, k + 1), at(0, 0, k), at(1, 0, k), at(1, 0, k + 1));
+    }
+    TriMesh::new(format!("slab {n}x{n}"), positions, faces)
+}
+
 /// Tiny deterministic generator so primitives need no RNG dependency.
 struct SplitMix64(u64);
 
@@ -125,5 +173,28 @@ mod tests {
         assert_eq!(r.boundary_loops.len(), 1);
         assert_eq!(r.boundary_loops[0].len(), 2 * (5 - 1) + 2 * (4 - 1));
         assert_eq!(r.genus(), Some(0));
+    }
+
+    #[test]
+    fn slab_is_a_closed_box_facing_out() {
+        let (n, size, thickness) = (6, 2.0, 0.1);
+        let s = slab(n, size, thickness).unwrap();
+        let closed = ValidationOptions {
+            require_closed: true,
+            ..Default::default()
+        };
+        let r = validate(&s, &closed);
+        r.check(&closed).unwrap();
+        assert_eq!(r.genus(), Some(0));
+        assert_eq!(s.vertex_count(), 2 * (n + 1) * (n + 1));
+        assert_eq!(s.face_count(), 4 * n * n + 8 * n);
+        // Counter-clockwise from outside: the divergence theorem gives the box's volume.
+        let volume: f64 = (0..s.face_count())
+            .map(|f| {
+                let [a, b, c] = s.triangle(f);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum();
+        assert!((volume - size * size * thickness).abs() < 1e-12, "{volume}");
     }
 }

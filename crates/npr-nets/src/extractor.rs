@@ -453,8 +453,8 @@ impl PoseExtractor {
     }
 }
 
-/// `P  #N by 3` as an f32 tensor.
-pub(crate) fn positions_tensor(p: &[DVec3], device: &Device) -> candle_core::Result<Tensor> {
+/// `P  #N by 3` as an f32 tensor (the networks' precision; positions are f64 everywhere else).
+pub fn positions_tensor(p: &[DVec3], device: &Device) -> candle_core::Result<Tensor> {
     let flat: Vec<f32> = p
         .iter()
         .flat_map(|v| v.to_array().map(|c| c as f32))

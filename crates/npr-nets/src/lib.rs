@@ -87,7 +87,7 @@ pub use config::{
 };
 pub use device::DeviceChoice;
 pub use error::{NetsError, Result, TensorMismatch};
-pub use extractor::{ExtractorPlan, PoseExtractor};
+pub use extractor::{ExtractorPlan, PoseExtractor, positions_tensor};
 pub use init::SeededInit;
 pub use latent::PoseLatent;
 pub use model::{CHECKPOINT_FORMAT, PoseNets};

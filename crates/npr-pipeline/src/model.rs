@@ -302,11 +302,7 @@ pub(crate) fn tensor_points(t: &Tensor) -> Result<Vec<DVec3>> {
 
 /// Points → `#N by 3` f32 tensor.
 pub(crate) fn points_tensor(points: &[DVec3], device: &Device) -> Result<Tensor> {
-    let flat: Vec<f32> = points
-        .iter()
-        .flat_map(|p| p.to_array().map(|c| c as f32))
-        .collect();
-    Ok(Tensor::from_vec(flat, (points.len(), 3), device)?)
+    Ok(npr_nets::positions_tensor(points, device)?)
 }
 
 pub(crate) fn mean_point(points: &[DVec3]) -> DVec3 {

@@ -5,7 +5,7 @@
 //!   fingerprint of the prepared target template it was fitted on ([`npr_refine::fingerprint`],
 //!   SHA-256 of the normalized vertex and face buffers), so it is refused for any other mesh;
 //! - `fit.json`: the fit options and the training poses' count;
-//! - `loss-log.jsonl`: one line per step (`step`, `lap`, `edge`, `reg`, `total`);
+//! - `loss-log.jsonl`: one line per step (`step`, `lap`, `edge`, `reg`, `thick`, `total`);
 //! - `checkpoint/` while a fit runs (removed when it completes).
 
 use std::io::Write;
@@ -122,7 +122,8 @@ impl PoseModel {
             for line in &fitted.log {
                 let t = line.terms;
                 let json = serde_json::json!({
-                    "step": line.step, "lap": t.lap, "edge": t.edge, "reg": t.reg, "total": t.total
+                    "step": line.step, "lap": t.lap, "edge": t.edge, "reg": t.reg,
+                    "thick": t.thick, "total": t.total
                 });
                 writeln!(file, "{json}").map_err(PipelineError::io(&path))?;
             }

@@ -158,6 +158,7 @@ fn body_protocol_reproduces_its_table_and_reuses_its_runs() {
             steps: 2,
             lr: None,
             weights: None,
+            thick: None,
             seed: 0,
         }),
         refine_identities: Some(vec![0, 2]),
@@ -339,6 +340,7 @@ fn animal_protocol_splits_held_out_and_training_poses() {
             steps: 2,
             lr: None,
             weights: None,
+            thick: None,
             seed: 0,
         }),
     };
@@ -565,6 +567,7 @@ fn image_protocol_scores_renders_of_transfers_between_identities() {
             steps: 2,
             lr: None,
             weights: None,
+            thick: None,
             seed: 0,
         }),
         generated: Some(GeneratedPoses {

@@ -86,6 +86,10 @@ pub struct LossWeights {
     pub edge: f64,
     /// λ_reg, of the latent regularizer.
     pub reg: f64,
+    /// λ_thick, of the thickness term ([`crate::ThicknessTerm`]), not in the paper; 0 (the
+    /// default) leaves Eq. 6 as printed. Absent from stored options written before it: 0.
+    #[serde(default)]
+    pub thick: f64,
 }
 
 impl Default for LossWeights {
@@ -104,6 +108,7 @@ impl LossWeights {
             lap: 1.0,
             edge: 1.0,
             reg: 5e-2,
+            thick: 0.0,
         }
     }
 
@@ -113,6 +118,7 @@ impl LossWeights {
             ("loss.lap", self.lap),
             ("loss.edge", self.edge),
             ("loss.reg", self.reg),
+            ("loss.thick", self.thick),
         ] {
             if !(w.is_finite() && w >= 0.0) {
                 return Err(RefineError::option(
@@ -164,7 +170,11 @@ impl std::fmt::Display for FitOptions {
             f,
             "{} steps of batch {} at lr {:e}, λ_lap {} λ_edge {} λ_reg {}",
             self.steps, self.batch, self.lr, self.loss.lap, self.loss.edge, self.loss.reg
-        )
+        )?;
+        if self.loss.thick > 0.0 {
+            write!(f, " λ_thick {}", self.loss.thick)?;
+        }
+        Ok(())
     }
 }
 

@@ -17,7 +17,7 @@ use crate::{
 };
 
 /// Format tag of a fit checkpoint's state file.
-pub const FIT_STATE_FORMAT: &str = "npr-refine-fit/1";
+pub const FIT_STATE_FORMAT: &str = "npr-refine-fit/2";
 
 const ADAM_FILE: &str = "adam.safetensors";
 const STATE_FILE: &str = "state.json";
@@ -116,9 +116,9 @@ struct State {
     options: FitOptions,
     target: String,
     latents: String,
-    /// The log as the bits of `[lap, edge, reg, total]` per step, from step 1 (JSON numbers do
-    /// not read back bit for bit with serde_json's default parser).
-    log: Vec<[u32; 4]>,
+    /// The log as the bits of `[lap, edge, reg, thick, total]` per step, from step 1 (JSON
+    /// numbers do not read back bit for bit with serde_json's default parser).
+    log: Vec<[u32; 5]>,
 }
 
 /// A fit in progress: α, its optimizer, the frozen networks, the latents and the loss.
@@ -484,22 +484,23 @@ pub fn fit(
     Ok(fitter.finish())
 }
 
-fn log_bits(line: &FitLogLine) -> [u32; 4] {
+fn log_bits(line: &FitLogLine) -> [u32; 5] {
     let t = line.terms;
-    [t.lap, t.edge, t.reg, t.total].map(f32::to_bits)
+    [t.lap, t.edge, t.reg, t.thick, t.total].map(f32::to_bits)
 }
 
-fn log_from_bits(bits: &[[u32; 4]]) -> Vec<FitLogLine> {
+fn log_from_bits(bits: &[[u32; 5]]) -> Vec<FitLogLine> {
     bits.iter()
         .zip(1..)
         .map(|(b, step)| {
-            let [lap, edge, reg, total] = b.map(f32::from_bits);
+            let [lap, edge, reg, thick, total] = b.map(f32::from_bits);
             FitLogLine {
                 step,
                 terms: LossTerms {
                     lap,
                     edge,
                     reg,
+                    thick,
                     total,
                 },
             }

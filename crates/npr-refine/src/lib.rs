@@ -14,7 +14,10 @@
 //!   tensors, decoding latents on a target.
 //! - [`RefineLoss`]: `λ_lap L_lap + λ_edge L_edge + λ_reg Σ_k (‖z_k − z′_k‖² + ‖h_k − h′_k‖²)`
 //!   with the cotangent Laplacian of the template as a differentiable sparse operation
-//!   ([`LaplacianOp`]).
+//!   ([`LaplacianOp`]), and optionally `λ_thick` times the [`ThicknessTerm`] (not in the
+//!   paper, off by default): the share of their rest thickness the pose squeezes out of the
+//!   template's thin parts, which Eq. 6's terms cannot see (an ear whose two sheets have
+//!   passed through each other keeps its edge lengths).
 //! - [`fit`] / [`Fitter`]: Adam on α's parameters only, seeded batches, checkpoints written
 //!   atomically from which a killed fit resumes to the same α bit for bit.
 //!
@@ -49,12 +52,7 @@
 //! assert_eq!(values(refined.features())?, values(latent.features())?);
 //! // The geometric terms of Eq. 6 are zero on the template and grow when it is stretched.
 //! let loss = RefineLoss::new(&template, LossWeights::default(), &device)?;
-//! let rest: Vec<f32> = template
-//!     .positions()
-//!     .iter()
-//!     .flat_map(|p| p.to_array().map(|c| c as f32))
-//!     .collect();
-//! let v = Tensor::from_vec(rest, (template.vertex_count(), 3), &device)?;
+//! let v = npr_nets::positions_tensor(template.positions(), &device)?;
 //! assert_eq!(loss.laplacian(&v)?.to_scalar::<f32>()?, 0.0);
 //! assert_eq!(loss.edge(&v)?.to_scalar::<f32>()?, 0.0);
 //! let stretched = v.affine(1.1, 0.0)?;
@@ -70,6 +68,7 @@ mod laplacian;
 mod loss;
 mod refiner;
 mod target;
+mod thickness;
 
 pub use config::{FitOptions, LossWeights, RefinerConfig};
 pub use error::{RefineError, Result};
@@ -80,3 +79,4 @@ pub use laplacian::LaplacianOp;
 pub use loss::{LossTerms, RefineLoss};
 pub use refiner::{FittedOn, REFINEMENT_FILE, REFINEMENT_FORMAT, Refinement, Refiner};
 pub use target::{FrozenNets, RefineTarget, fingerprint};
+pub use thickness::{KEPT_FRACTION, THIN_PART, ThicknessTerm};

@@ -3,18 +3,18 @@
 use candle_core::{Device, Tensor};
 use npr_geom::TriMesh;
 use npr_geom::ops::unique_edges;
-use npr_nets::PoseLatent;
+use npr_nets::{PoseLatent, positions_tensor};
 use serde::{Deserialize, Serialize};
 
-use crate::{LaplacianOp, LossWeights, Result};
+use crate::{LaplacianOp, LossWeights, Result, ThicknessTerm};
 
 /// Added to squared edge lengths before the square root, so a collapsed edge has a finite
 /// gradient (zero instead of 0/0); far below the squared length of any edge of a unit-cube mesh
 /// in f32.
 const LENGTH_EPS: f64 = 1e-12;
 
-/// The three terms of Eq. 6 and their weighted sum, as tensors (`T = Tensor`, scalars) or
-/// values (`T = f32`).
+/// The three terms of Eq. 6, the thickness term, and their weighted sum, as tensors
+/// (`T = Tensor`, scalars) or values (`T = f32`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LossTerms<T> {
     /// `L_lap`.
@@ -23,7 +23,11 @@ pub struct LossTerms<T> {
     pub edge: T,
     /// The latent regularizer `Σ_k ‖z_k − z′_k‖² + ‖h_k − h′_k‖²`.
     pub reg: T,
-    /// `λ_lap L_lap + λ_edge L_edge + λ_reg reg`.
+    /// The thickness term ([`ThicknessTerm`]); 0 when its weight is 0 (not computed then).
+    /// Absent from logs written before it: 0.
+    #[serde(default)]
+    pub thick: T,
+    /// `λ_lap L_lap + λ_edge L_edge + λ_reg reg + λ_thick thick`.
     pub total: T,
 }
 
@@ -34,6 +38,7 @@ impl LossTerms<Tensor> {
             lap: (&self.lap + &other.lap)?,
             edge: (&self.edge + &other.edge)?,
             reg: (&self.reg + &other.reg)?,
+            thick: (&self.thick + &other.thick)?,
             total: (&self.total + &other.total)?,
         })
     }
@@ -44,6 +49,7 @@ impl LossTerms<Tensor> {
             lap: self.lap.detach(),
             edge: self.edge.detach(),
             reg: self.reg.detach(),
+            thick: self.thick.detach(),
             total: self.total.detach(),
         }
     }
@@ -54,6 +60,7 @@ impl LossTerms<Tensor> {
             lap: self.lap.affine(factor, 0.0)?,
             edge: self.edge.affine(factor, 0.0)?,
             reg: self.reg.affine(factor, 0.0)?,
+            thick: self.thick.affine(factor, 0.0)?,
             total: self.total.affine(factor, 0.0)?,
         })
     }
@@ -66,6 +73,7 @@ impl LossTerms<Tensor> {
             lap: v(&self.lap)?,
             edge: v(&self.edge)?,
             reg: v(&self.reg)?,
+            thick: v(&self.thick)?,
             total: v(&self.total)?,
         })
     }
@@ -83,6 +91,9 @@ impl LossTerms<Tensor> {
 /// - `L_edge(V) = (1/#E) Σ_{i,j} |‖V_i − V_j‖ − ‖V̄_i − V̄_j‖|` over the unique edges of the
 ///   template (Eq. 12 sums; the mean keeps the term independent of the resolution).
 /// - `reg(Z, Z′) = Σ_k ‖z_k − z′_k‖² + ‖h_k − h′_k‖²`, summed over the keypoints as in Eq. 6.
+/// - `thick(V)`, not in the paper and off by default (λ_thick = 0): how far the pose squeezes
+///   the template's thin parts through themselves ([`ThicknessTerm`]); its pairs are only
+///   searched for when λ_thick > 0.
 ///
 /// Every term is zero on the template itself (`V = V̄`, `Z′ = Z`).
 #[derive(Clone, Debug)]
@@ -93,6 +104,7 @@ pub struct RefineLoss {
     from: Tensor,
     to: Tensor,
     rest_lengths: Tensor,
+    thickness: Option<ThicknessTerm>,
 }
 
 impl RefineLoss {
@@ -101,12 +113,7 @@ impl RefineLoss {
     pub fn new(template: &TriMesh, weights: LossWeights, device: &Device) -> Result<Self> {
         weights.validate()?;
         let laplacian = LaplacianOp::new(template)?;
-        let flat: Vec<f32> = template
-            .positions()
-            .iter()
-            .flat_map(|p| p.to_array().map(|c| c as f32))
-            .collect();
-        let rest = Tensor::from_vec(flat, (template.vertex_count(), 3), device)?;
+        let rest = positions_tensor(template.positions(), device)?;
         let edges = unique_edges(template.faces());
         let (from, to): (Vec<u32>, Vec<u32>) = edges.iter().map(|e| (e[0], e[1])).unzip();
         let from = Tensor::from_vec(from, edges.len(), device)?;
@@ -114,6 +121,11 @@ impl RefineLoss {
         // The rest lengths with the same operations as the posed ones, so the term is exactly
         // zero on the template.
         let rest_lengths = edge_lengths(&rest, &from, &to)?;
+        let thickness = if weights.thick > 0.0 {
+            Some(ThicknessTerm::new(template, device)?)
+        } else {
+            None
+        };
         Ok(Self {
             weights,
             laplacian,
@@ -121,6 +133,7 @@ impl RefineLoss {
             from,
             to,
             rest_lengths,
+            thickness,
         })
     }
 
@@ -172,12 +185,21 @@ impl RefineLoss {
         let edge = self.edge(v)?;
         let reg = Self::regularizer(original, refined)?;
         let w = &self.weights;
-        let total =
+        let mut total =
             ((lap.affine(w.lap, 0.0)? + edge.affine(w.edge, 0.0)?)? + reg.affine(w.reg, 0.0)?)?;
+        let thick = match &self.thickness {
+            Some(term) => {
+                let thick = term.penalty(v)?;
+                total = (total + thick.affine(w.thick, 0.0)?)?;
+                thick
+            }
+            None => Tensor::zeros((), candle_core::DType::F32, v.device())?,
+        };
         Ok(LossTerms {
             lap,
             edge,
             reg,
+            thick,
             total,
         })
     }
@@ -205,11 +227,7 @@ mod tests {
     }
 
     fn points(p: &[DVec3]) -> Tensor {
-        let flat: Vec<f32> = p
-            .iter()
-            .flat_map(|v| v.to_array().map(|c| c as f32))
-            .collect();
-        Tensor::from_vec(flat, (p.len(), 3), &Device::Cpu).unwrap()
+        positions_tensor(p, &Device::Cpu).unwrap()
     }
 
     fn value(t: &Tensor) -> f64 {
@@ -230,11 +248,47 @@ mod tests {
     #[test]
     fn every_term_is_zero_on_the_template() {
         let mesh = template();
-        let loss = RefineLoss::new(&mesh, LossWeights::default(), &Device::Cpu).unwrap();
         let rest = points(mesh.positions());
         let z = latent(&[0.1, 0.2, 0.3, -0.1, 0.0, 0.4], &[1.0, 2.0, 3.0, 4.0]);
-        let t = loss.terms(&rest, &z, &z).unwrap().values().unwrap();
-        assert_eq!((t.lap, t.edge, t.reg, t.total), (0.0, 0.0, 0.0, 0.0));
+        for weights in [
+            LossWeights::default(),
+            LossWeights {
+                thick: 1.0,
+                ..LossWeights::default()
+            },
+        ] {
+            let loss = RefineLoss::new(&mesh, weights, &Device::Cpu).unwrap();
+            let t = loss.terms(&rest, &z, &z).unwrap().values().unwrap();
+            assert_eq!([t.lap, t.edge, t.reg, t.thick, t.total], [0.0; 5]);
+        }
+    }
+
+    /// The thickness term enters the total with its weight when on, and is exactly 0 (no pairs
+    /// searched for) when off: on a flap whose top sheet is pushed through its bottom one.
+    #[test]
+    fn the_thickness_term_is_weighed_in_when_on() {
+        let mesh = npr_geom::primitives::slab(6, 0.5, 0.02).unwrap();
+        let pushed: Vec<DVec3> = mesh
+            .positions()
+            .iter()
+            .map(|p| if p.z > 0.0 { *p - DVec3::Z * 0.03 } else { *p })
+            .collect();
+        let v = points(&pushed);
+        let z = latent(&[0.1, 0.2, 0.3], &[1.0, 2.0]);
+        let terms = |thick: f64| {
+            let weights = LossWeights {
+                thick,
+                ..LossWeights::default()
+            };
+            let loss = RefineLoss::new(&mesh, weights, &Device::Cpu).unwrap();
+            loss.terms(&v, &z, &z).unwrap().values().unwrap()
+        };
+        let (off, on) = (terms(0.0), terms(2.0));
+        assert_eq!(off.thick, 0.0);
+        assert_eq!(off.total, off.lap + off.edge);
+        assert!(on.thick > 0.0, "{on:?}");
+        assert_eq!((on.lap, on.edge), (off.lap, off.edge));
+        assert!((on.total - (off.total + 2.0 * on.thick)).abs() <= 1e-6 * on.total);
     }
 
     #[test]

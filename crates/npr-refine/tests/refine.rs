@@ -158,8 +158,13 @@ fn gradient_paths_match_the_whole_graph() {
 #[test]
 fn an_interrupted_fit_resumes_exactly() {
     let p = problem(true, 3);
+    // With the thickness term on, so its slot of the log goes through the checkpoint too.
     let o = FitOptions {
         batch: 2,
+        loss: LossWeights {
+            thick: 1.0,
+            ..LossWeights::default()
+        },
         ..options(&p, 6)
     };
     let dir = tempfile::tempdir().unwrap();

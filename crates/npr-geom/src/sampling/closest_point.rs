@@ -14,6 +14,9 @@
 //! Exact in f64: the hierarchy's boxes are f32 (obvhs), each face's box rounded outwards so it
 //! contains the f64 face, and a subtree is skipped only when its box is farther than the best
 //! face found so far. Queries run in parallel.
+//!
+//! The same hierarchy answers ray queries ([`ClosestPointIndex::first_hit`]: the first face a
+//! ray crosses within a distance, as [`crate::sampling::opposite_points`] needs).
 
 use glam::DVec3;
 use obvhs::BvhBuildParams;
@@ -116,6 +119,112 @@ impl ClosestPointIndex {
     pub fn closest_all(&self, queries: &[DVec3]) -> Vec<ClosestPoint> {
         queries.par_iter().map(|&p| self.closest(p)).collect()
     }
+
+    /// The first face the ray `origin + t·direction`, `0 < t ≤ max_t`, crosses, among the faces
+    /// `skip` does not exclude: that face, the barycentric coordinates of the crossing and its
+    /// `t` in [`ClosestPoint::distance`] (a distance when `direction` has unit length). Of
+    /// crossings at the same `t`, the face with the smallest index. `None` when the ray crosses
+    /// no face within `max_t`. The crossing test is Möller–Trumbore's in f64; a ray in a face's
+    /// plane does not cross it.
+    pub fn first_hit(
+        &self,
+        origin: DVec3,
+        direction: DVec3,
+        max_t: f64,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<ClosestPoint> {
+        let mut best: Option<ClosestPoint> = None;
+        let mut best_t = max_t;
+        let nodes = &self.bvh.nodes;
+        let mut stack: Vec<u32> = vec![0];
+        while let Some(index) = stack.pop() {
+            let node = &nodes[index as usize];
+            match ray_box_entry(&node.aabb, origin, direction) {
+                Some(entry) if entry <= best_t => {}
+                _ => continue,
+            }
+            if node.is_leaf() {
+                let first = node.first_index as usize;
+                for &face in &self.bvh.primitive_indices[first..first + node.prim_count as usize] {
+                    if skip(face) {
+                        continue;
+                    }
+                    let Some((t, b)) =
+                        ray_triangle(origin, direction, &self.triangles[face as usize])
+                    else {
+                        continue;
+                    };
+                    let better = match best {
+                        None => t <= best_t,
+                        Some(hit) => t < best_t || (t == best_t && face < hit.face),
+                    };
+                    if better {
+                        best_t = t;
+                        best = Some(ClosestPoint {
+                            face,
+                            barycentric: b,
+                            distance: t,
+                        });
+                    }
+                }
+            } else {
+                stack.push(node.first_index);
+                stack.push(node.first_index + 1);
+            }
+        }
+        best
+    }
+}
+
+/// Where the ray `o + t·d`, `t ≥ 0`, enters the box (0 from inside), by the slab test in f64;
+/// `None` when it misses.
+fn ray_box_entry(b: &BvhBox, o: DVec3, d: DVec3) -> Option<f64> {
+    let lo = [f64::from(b.min.x), f64::from(b.min.y), f64::from(b.min.z)];
+    let hi = [f64::from(b.max.x), f64::from(b.max.y), f64::from(b.max.z)];
+    let (o, d) = (o.to_array(), d.to_array());
+    let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
+    for axis in 0..3 {
+        if d[axis] == 0.0 {
+            if o[axis] < lo[axis] || o[axis] > hi[axis] {
+                return None;
+            }
+            continue;
+        }
+        let (t0, t1) = (
+            (lo[axis] - o[axis]) / d[axis],
+            (hi[axis] - o[axis]) / d[axis],
+        );
+        enter = enter.max(t0.min(t1));
+        exit = exit.min(t0.max(t1));
+        if enter > exit {
+            return None;
+        }
+    }
+    Some(enter)
+}
+
+/// Möller–Trumbore: the `t > 0` and barycentric coordinates where `o + t·d` crosses the
+/// triangle, or `None` (a ray in the triangle's plane never crosses it).
+fn ray_triangle(o: DVec3, d: DVec3, t: &[DVec3; 3]) -> Option<(f64, [f64; 3])> {
+    let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det == 0.0 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = o - t[0];
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let along = e2.dot(q) * inv;
+    (along > 0.0).then_some((along, [1.0 - u - v, u, v]))
 }
 
 /// The f32 box around a face, every bound rounded outwards, so it contains the f64 face.
@@ -240,5 +349,46 @@ mod tests {
             .position(|&i| i == v as u32)
             .unwrap();
         assert_eq!(got.barycentric[corner], 1.0);
+    }
+
+    #[test]
+    fn the_first_hit_matches_every_face_tried() {
+        let mesh = torus(24, 12, 1.0, 0.3, 0.1, 4).unwrap();
+        let index = ClosestPointIndex::new(&mesh);
+        let triangles: Vec<[DVec3; 3]> = (0..mesh.face_count()).map(|f| mesh.triangle(f)).collect();
+        let mut hits = 0;
+        for i in 0..300 {
+            let t = i as f64 * 0.61;
+            let origin = DVec3::new(1.5 * t.cos(), 1.5 * (1.7 * t).sin(), 0.5 * (0.3 * t).cos());
+            let direction =
+                DVec3::new((2.3 * t).sin(), (1.1 * t).cos(), (0.9 * t).sin()).normalize();
+            let max_t = 0.5 + (i % 7) as f64 * 0.4;
+            // Skipping every fifth face, as callers skip the faces around a vertex.
+            let skip = |f: u32| f % 5 == (i % 5) as u32;
+            let want = (0..triangles.len() as u32)
+                .filter(|&f| !skip(f))
+                .filter_map(|f| {
+                    ray_triangle(origin, direction, &triangles[f as usize]).map(|(t, b)| (t, f, b))
+                })
+                .filter(|&(t, _, _)| t <= max_t)
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let got = index.first_hit(origin, direction, max_t, skip);
+            match (got, want) {
+                (None, None) => {}
+                (Some(g), Some((t, f, b))) => {
+                    hits += 1;
+                    assert_eq!((g.face, g.distance, g.barycentric), (f, t, b), "ray {i}");
+                    let p = b[0] * triangles[f as usize][0]
+                        + b[1] * triangles[f as usize][1]
+                        + b[2] * triangles[f as usize][2];
+                    assert!(p.distance(origin + t * direction) < 1e-12);
+                }
+                (g, w) => panic!("ray {i}: hierarchy {g:?}, every face {w:?}"),
+            }
+        }
+        assert!(
+            hits > 50 && hits < 300,
+            "{hits} of 300 rays hit: the test must see both"
+        );
     }
 }

@@ -4,8 +4,12 @@
 mod closest_point;
 mod fps;
 mod knn;
+#[cfg(feature = "closest-points")]
+mod opposite_points;
 
 #[cfg(feature = "closest-points")]
 pub use closest_point::{ClosestPoint, ClosestPointIndex, closest_on_triangle};
 pub use fps::{FpsSample, farthest_point_sampling};
 pub use knn::{KnnIndex, Neighbours};
+#[cfg(feature = "closest-points")]
+pub use opposite_points::{OppositePoint, opposite_points};

@@ -103,6 +103,7 @@ impl Default for AnimalProtocol {
                 steps: 200,
                 lr: None,
                 weights: None,
+                thick: None,
                 seed: 0,
             }),
         }

@@ -80,6 +80,7 @@ impl Default for BodyProtocol {
                 steps: 200,
                 lr: None,
                 weights: None,
+                thick: None,
                 seed: 0,
             }),
             refine_identities: None,

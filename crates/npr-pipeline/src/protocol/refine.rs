@@ -20,6 +20,8 @@ pub struct RefineSettings {
     pub lr: Option<f64>,
     /// λ_lap, λ_edge and λ_reg (`None`: the defaults).
     pub weights: Option<[f64; 3]>,
+    /// λ_thick, the thickness term's weight (`None`: the default, 0).
+    pub thick: Option<f64>,
     /// Seed of α's initialization and of each step's latents ([`FitOptions::seed`]).
     pub seed: u64,
 }
@@ -37,6 +39,9 @@ impl RefineSettings {
             options.loss.lap = lap;
             options.loss.edge = edge;
             options.loss.reg = reg;
+        }
+        if let Some(thick) = self.thick {
+            options.loss.thick = thick;
         }
         options
     }
@@ -87,14 +92,16 @@ pub fn fit_or_reuse(
     if let (Some(first), Some(last)) = (fitted.log.first(), fitted.log.last()) {
         on_event(ProtocolEvent::Note(&format!(
             "α for {}: {} steps in {seconds:.0} s, lap {:.3e} -> {:.3e}, edge {:.3e} -> {:.3e}, \
-             reg -> {:.3e}",
+             reg -> {:.3e}, thick {:.3e} -> {:.3e}",
             target.name(),
             options.steps,
             first.terms.lap,
             last.terms.lap,
             first.terms.edge,
             last.terms.edge,
-            last.terms.reg
+            last.terms.reg,
+            first.terms.thick,
+            last.terms.thick
         )));
     }
     Ok((fitted.refinement, Some(seconds)))
@@ -113,6 +120,7 @@ mod tests {
             steps: defaults.steps,
             lr: None,
             weights: None,
+            thick: None,
             seed: defaults.seed,
         };
         assert_eq!(plain.fit_options(&nets), defaults);
@@ -120,13 +128,14 @@ mod tests {
             steps: 7,
             lr: Some(3e-4),
             weights: Some([0.5, 2.0, 1e-3]),
+            thick: Some(0.1),
             seed: 5,
         }
         .fit_options(&nets);
         assert_eq!((set.steps, set.lr, set.seed), (7, 3e-4, 5));
         assert_eq!(
-            [set.loss.lap, set.loss.edge, set.loss.reg],
-            [0.5, 2.0, 1e-3]
+            [set.loss.lap, set.loss.edge, set.loss.reg, set.loss.thick],
+            [0.5, 2.0, 1e-3, 0.1]
         );
         assert_eq!((set.batch, set.refiner), (defaults.batch, defaults.refiner));
     }
