@@ -16,6 +16,9 @@
 //! - [`self_intersections`]: face pairs of one mesh that share no vertex and cross (a limb
 //!   through the torso, an ear folded into the head), which no per-face count sees, and
 //!   [`new_self_intersections`], those of a pose that its template at rest does not have.
+//! - [`ThinPartCounter`]: the vertices of a template's thin parts (ears, flaps) whose two
+//!   sheets a pose has pushed through each other, a count of how much of a thin part is inside
+//!   out, where the crossing pairs only mark the intersection curves.
 //! - [`set_scores`] ([`SetScores`]: COV, MMD, 1-NNA) of generated meshes against references,
 //!   PMD as the distance, and [`edge_distortion`] of meshes against their template.
 //! - [`fid`] and [`kid`]: the Fréchet and kernel inception distances between two sets of image
@@ -51,6 +54,7 @@ mod pmd;
 mod self_intersections;
 mod set_scores;
 mod summary;
+mod thin_parts;
 
 pub use error::{EvalError, Result};
 pub use features::Features;
@@ -64,3 +68,4 @@ pub use self_intersections::{
 };
 pub use set_scores::{SetScores, edge_distortion, set_scores};
 pub use summary::{ErrorSummary, FlipSummary};
+pub use thin_parts::ThinPartCounter;

@@ -364,6 +364,8 @@ fn animal_protocol_splits_held_out_and_training_poses() {
     assert_eq!(o.flips[0].meshes + o.flips[1].meshes, 6);
     // The references are gently posed tori: no face crosses another.
     assert_eq!([o.crossings[0][1], o.crossings[1][1]], [0, 0]);
+    // Tori thicker than a thin part: nothing to cross; every row has the column.
+    assert_eq!(o.thin_crossed, [[0, 0], [0, 0]]);
     assert!(report.refined.is_some());
 
     let table = animal_table(std::slice::from_ref(&report));

@@ -79,4 +79,4 @@ pub use laplacian::LaplacianOp;
 pub use loss::{LossTerms, RefineLoss};
 pub use refiner::{FittedOn, REFINEMENT_FILE, REFINEMENT_FORMAT, Refinement, Refiner};
 pub use target::{FrozenNets, RefineTarget, fingerprint};
-pub use thickness::{KEPT_FRACTION, THIN_PART, ThicknessTerm};
+pub use thickness::{KEPT_FRACTION, ThicknessTerm};

@@ -2,8 +2,9 @@
 //! from passing through each other, which Eq. 6's terms cannot see (a flap whose sheets have
 //! crossed keeps its edge lengths and nearly its Laplacian).
 //!
-//! At rest, every vertex `i` of a part thinner than [`THIN_PART`] is paired with the point of
-//! the opposite sheet its inward ray meets ([`npr_geom::sampling::opposite_points`]): a face
+//! At rest, every vertex `i` of a part thinner than [`npr_geom::sampling::THIN_PART`] is paired
+//! with the point of the opposite sheet its inward ray meets
+//! ([`npr_geom::sampling::opposite_points`]): a face
 //! `f = (a, b, c)` and barycentric coordinates `β`. In a pose `V`, the pair's thickness is the
 //! signed distance from `V_i` to that face's plane,
 //!
@@ -18,20 +19,13 @@
 
 use candle_core::{Device, Tensor};
 use npr_geom::TriMesh;
-use npr_geom::sampling::opposite_points;
+use npr_geom::sampling::{THIN_PART, opposite_points};
 use npr_nets::positions_tensor;
 
 use crate::Result;
 
-/// How thin a part counts, as a unit-cube length (the networks' frame): the elephant's ears
-/// are about 0.01–0.02 thick, its legs and trunk more than 0.05.
-pub const THIN_PART: f64 = 0.03;
-
 /// The share of its rest thickness a thin part may lose before the term costs anything.
 pub const KEPT_FRACTION: f64 = 0.5;
-
-/// The least cosine between a pair's ray and the normal of the face it meets.
-const FACING: f64 = 0.5;
 
 /// Added to squared normal lengths before the square root, so a collapsed face has a finite
 /// gradient.
@@ -57,19 +51,7 @@ impl ThicknessTerm {
     /// tensors on `device`.
     pub fn new(template: &TriMesh, device: &Device) -> Result<Self> {
         let faces = template.faces();
-        let normals = npr_geom::ops::face_normals(template)?;
-        let v = template.positions();
-        // Only sheets facing each other: a face met at a grazing angle is not the other side of
-        // the part, and its thickness would be a small difference of large numbers.
-        let pairs: Vec<_> = opposite_points(template, THIN_PART)
-            .into_iter()
-            .filter(|p| {
-                let [a, b, c] = faces[p.face as usize].map(|i| v[i as usize]);
-                let across = p.barycentric[0] * a + p.barycentric[1] * b + p.barycentric[2] * c;
-                let ray = (across - v[p.vertex as usize]).normalize_or_zero();
-                normals[p.face as usize].dot(ray) >= FACING
-            })
-            .collect();
+        let pairs = opposite_points(template, THIN_PART);
         let vertex: Vec<u32> = pairs.iter().map(|p| p.vertex).collect();
         let corner = |k: usize| -> Result<Tensor> {
             let c: Vec<u32> = pairs.iter().map(|p| faces[p.face as usize][k]).collect();
@@ -159,7 +141,7 @@ mod tests {
         t.to_scalar::<f32>().unwrap()
     }
 
-    /// A flap 0.02 thick, 0.5 wide: thin by [`THIN_PART`].
+    /// A flap 0.02 thick, 0.5 wide: thin by [`THIN_PART`] (0.03).
     fn flap() -> TriMesh {
         slab(8, 0.5, 0.02).unwrap()
     }

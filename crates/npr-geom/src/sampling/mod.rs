@@ -12,4 +12,4 @@ pub use closest_point::{ClosestPoint, ClosestPointIndex, closest_on_triangle};
 pub use fps::{FpsSample, farthest_point_sampling};
 pub use knn::{KnnIndex, Neighbours};
 #[cfg(feature = "closest-points")]
-pub use opposite_points::{OppositePoint, opposite_points};
+pub use opposite_points::{FACING, OppositePoint, THIN_PART, opposite_points};

@@ -8,9 +8,10 @@
 //!
 //! Output: one [`OppositePoint`] per vertex that has one, in vertex order: the first crossing
 //! of the ray `V_i − t·n_i`, `0 < t ≤ max_thickness` (`n_i` the unit area-weighted normal), with
-//! a face that does not touch vertex `i`, kept only when that face's normal points along the
-//! ray (the inside of the opposite sheet, seen from within). A vertex whose first crossing faces
-//! back towards it (a fold, another part in the way) or whose normal is zero has none.
+//! a face that does not touch vertex `i`, kept only when that face's unit normal points along
+//! the ray within 60° (cosine ≥ [`FACING`]: the inside of the opposite sheet, seen from within).
+//! A vertex whose first crossing faces back towards it (a fold, another part in the way) or
+//! meets a face at a grazing angle, or whose normal is zero, has none.
 //!
 //! The pairs are what a pose must not invert: the signed distance from `V_i` to the opposite
 //! face's plane along that face's normal is the part's local thickness, positive at rest; a
@@ -22,6 +23,15 @@ use rayon::prelude::*;
 
 use super::ClosestPointIndex;
 use crate::TriMesh;
+
+/// How thin a part counts for the project (the α thickness term, the thin-part counts of the
+/// evaluation), as a unit-cube length: the Sumner & Popović elephant's ears are about
+/// 0.01–0.02 thick in its unit cube, its legs and trunk more than 0.05.
+pub const THIN_PART: f64 = 0.03;
+
+/// The least cosine between a vertex's inward ray and the normal of the face it meets: a face
+/// met at a grazing angle is not the other side of the part.
+pub const FACING: f64 = 0.5;
 
 /// A vertex and the point of the opposite sheet its inward ray meets.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,7 +70,10 @@ pub fn opposite_points(mesh: &TriMesh, max_thickness: f64) -> Vec<OppositePoint>
             let hit = index.first_hit(v[i], direction, max_thickness, |face| {
                 f[face as usize].contains(&me)
             })?;
-            (face_normal(&f[hit.face as usize]).dot(direction) > 0.0).then_some(OppositePoint {
+            let facing = face_normal(&f[hit.face as usize])
+                .normalize_or_zero()
+                .dot(direction);
+            (facing >= FACING).then_some(OppositePoint {
                 vertex: me,
                 face: hit.face,
                 barycentric: hit.barycentric,

@@ -7,7 +7,9 @@ use std::path::Path;
 use std::time::Instant;
 
 use npr_data::{DataPaths, EvalPoses, PoseSet, TransferSet, sumner};
-use npr_eval::{ErrorSummary, FlipCounter, FlipSummary, SelfIntersectionCounter, VertexErrors};
+use npr_eval::{
+    ErrorSummary, FlipCounter, FlipSummary, SelfIntersectionCounter, ThinPartCounter, VertexErrors,
+};
 use npr_geom::TriMesh;
 use npr_refine::{FitOptions, Refinement};
 
@@ -125,6 +127,10 @@ pub struct AnimalOutcome {
     /// template at rest ([`npr_eval::new_self_intersections`]), `[transfers, references]`: an ear pushed
     /// into the head, which no face count sees.
     pub crossings: [[usize; 2]; 2],
+    /// Vertices of the target's thin parts whose sheets have passed through each other in the
+    /// seen and in the held-out poses ([`npr_eval::ThinPartCounter`]), `[transfers,
+    /// references]`: how much of an ear is inside out.
+    pub thin_crossed: [[usize; 2]; 2],
     /// Every transfer.
     pub transfers: Vec<TriMesh>,
 }
@@ -223,11 +229,13 @@ fn transfer_all(
     let t = &set.targets()[0];
     let flip_counter = FlipCounter::new(t.target().prepared().mesh());
     let crossing_counter = SelfIntersectionCounter::new(t.target().prepared().mesh());
+    let thin_counter = ThinPartCounter::new(t.target().prepared().mesh());
     let mut out = AnimalOutcome {
         seen: Default::default(),
         held_out: Default::default(),
         flips: Default::default(),
         crossings: [[0; 2]; 2],
+        thin_crossed: [[0; 2]; 2],
         transfers: Vec::new(),
     };
     for (i, pose) in set.source_poses().iter().enumerate() {
@@ -238,14 +246,22 @@ fn transfer_all(
         };
         let result = model.decode(&latent, t.target())?;
         let reference = &t.references()[i];
-        let (group, flips, crossings) = if held_out[i] {
-            (&mut out.held_out, &mut out.flips[1], &mut out.crossings[1])
+        let k = usize::from(held_out[i]);
+        let group = if held_out[i] {
+            &mut out.held_out
         } else {
-            (&mut out.seen, &mut out.flips[0], &mut out.crossings[0])
+            &mut out.seen
         };
+        let (flips, crossings, thin) = (
+            &mut out.flips[k],
+            &mut out.crossings[k],
+            &mut out.thin_crossed[k],
+        );
         flips.push(&flip_counter.report(&result)?);
         crossings[0] += crossing_counter.count(&result)?.pairs;
         crossings[1] += crossing_counter.count(reference)?.pairs;
+        thin[0] += thin_counter.count(&result)?;
+        thin[1] += thin_counter.count(reference)?;
         group[0].push(&VertexErrors::between(&result, reference)?);
         group[1].push(&VertexErrors::between(
             t.target().prepared().mesh(),
@@ -267,14 +283,26 @@ impl AnimalReport {
         let mut s = String::new();
         for (method, o) in [("", Some(&self.outcome)), (" + α", self.refined.as_ref())] {
             let Some(o) = o else { continue };
-            for (what, [tr, floor], flips, crossings) in [
-                ("held-out", &o.held_out, &o.flips[1], o.crossings[1]),
-                ("training", &o.seen, &o.flips[0], o.crossings[0]),
+            for (what, [tr, floor], flips, crossings, thin) in [
+                (
+                    "held-out",
+                    &o.held_out,
+                    &o.flips[1],
+                    o.crossings[1],
+                    o.thin_crossed[1],
+                ),
+                (
+                    "training",
+                    &o.seen,
+                    &o.flips[0],
+                    o.crossings[0],
+                    o.thin_crossed[0],
+                ),
             ] {
                 let per_pose = |c: usize| c as f64 / tr.count.max(1) as f64;
                 let _ = writeln!(
                     s,
-                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({}, {:.1} per pose) | {:.1} ({:.1}) |",
+                    "| {}{method} | {} {what} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} % ({}, {:.1} per pose) | {:.1} ({:.1}) | {:.1} ({:.1}) |",
                     self.name,
                     tr.count,
                     tr.pmd * 1e3,
@@ -285,7 +313,9 @@ impl AnimalReport {
                     flips.total.inverted,
                     flips.total.inverted as f64 / tr.count as f64,
                     per_pose(crossings[0]),
-                    per_pose(crossings[1])
+                    per_pose(crossings[1]),
+                    per_pose(thin[0]),
+                    per_pose(thin[1])
                 );
             }
         }
@@ -362,7 +392,7 @@ impl AnimalReport {
 /// The animal table of `reports`: a header, each pair's rows, then the α fit lines.
 pub fn animal_table(reports: &[AnimalReport]) -> String {
     let mut s = String::from(
-        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) | new crossing face pairs per pose (references) |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| transfer | poses | PMD ×10⁻³ | no transfer PMD ×10⁻³ | mean dist ×10⁻² | max dist ×10⁻² | inverted faces (count in all poses, per pose) | new crossing face pairs per pose (references) | thin-part vertices crossed per pose (references) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in reports {
         s.push_str(&r.table_rows());
