@@ -19,7 +19,8 @@ pub struct RefineArgs {
     #[arg(long, value_parser = parse_weights)]
     pub refine_weights: Option<[f64; 3]>,
     /// λ_thick of the α fits: the weight of the thickness term, which keeps the two sheets of
-    /// thin parts (ears) from passing through each other (not in the paper; default 0).
+    /// thin parts (ears) from passing through each other (not in the paper). Default: 1 for
+    /// models sampling at rest, 0 for posed sampling.
     #[arg(long)]
     pub refine_thick: Option<f64>,
     /// Seed of the α fits (α's initialization and the latents of each step); a fit with

@@ -41,8 +41,9 @@ pub struct RefineArgs {
     #[arg(long)]
     reg: Option<f64>,
     /// λ_thick, the weight of the thickness term: it keeps the two sheets of the target's thin
-    /// parts (an ear, a flap) from passing through each other (not in the paper; default 0,
-    /// which leaves its loss as printed).
+    /// parts (an ear, a flap) from passing through each other (not in the paper). Default: 1 for
+    /// models sampling their keypoints at rest (the default configuration), 0 (the paper's
+    /// loss) for posed sampling, where it collapsed the shape.
     #[arg(long)]
     thick: Option<f64>,
     /// Seed of α's initialization and of the batches.

@@ -1,5 +1,5 @@
-//! Hot paths of npr-geom: farthest point sampling, kNN, closest points on a mesh, operator
-//! assembly and face Jacobians
+//! Hot paths of npr-geom: farthest point sampling, kNN, closest points on a mesh, opposite
+//! points across thin parts, operator assembly and face Jacobians
 //! (the morph-target glTF export is npr-io's bench).
 //!
 //! The inputs are generated tori (see `npr_geom::primitives::torus`), identical to the OBJ files
@@ -10,8 +10,10 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use npr_geom::ops::{FaceGradients, FaceJacobians, GradLayout, cotmatrix};
-use npr_geom::primitives::torus;
-use npr_geom::sampling::{ClosestPointIndex, KnnIndex, farthest_point_sampling};
+use npr_geom::primitives::{slab, torus};
+use npr_geom::sampling::{
+    ClosestPointIndex, KnnIndex, THIN_PART, farthest_point_sampling, opposite_points,
+};
 
 /// A benchmark torus with `major · minor` vertices and twice as many faces; the parameters must
 /// match `BENCH_TORI` in xtask, which writes the same meshes for the peer script.
@@ -59,6 +61,18 @@ fn closest_points(c: &mut Criterion) {
     g.finish();
 }
 
+/// The α thickness term's set-up on a target of the elephant's size: a thin slab of 45,602
+/// vertices and 91,200 faces, every vertex paired with the sheet across (BVH build included).
+fn opposite(c: &mut Criterion) {
+    let flap = slab(150, 1.0, 0.02).unwrap();
+    let mut g = c.benchmark_group("opposite_points");
+    g.sample_size(10);
+    g.bench_function("slab_45k_vertices", |b| {
+        b.iter(|| opposite_points(black_box(&flap), THIN_PART))
+    });
+    g.finish();
+}
+
 fn assembly(c: &mut Criterion) {
     let mut g = c.benchmark_group("assembly");
     g.sample_size(20);
@@ -82,5 +96,5 @@ fn assembly(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fps, knn, closest_points, assembly);
+criterion_group!(benches, fps, knn, closest_points, opposite, assembly);
 criterion_main!(benches);

@@ -1,7 +1,7 @@
 //! The sizes of α and the options of a fit.
 
 use npr_nets::layers::NormKind;
-use npr_nets::{AdamConfig, NetsConfig};
+use npr_nets::{AdamConfig, NetsConfig, SamplingFrame};
 use serde::{Deserialize, Serialize};
 
 use crate::{RefineError, Result};
@@ -86,8 +86,9 @@ pub struct LossWeights {
     pub edge: f64,
     /// λ_reg, of the latent regularizer.
     pub reg: f64,
-    /// λ_thick, of the thickness term ([`crate::ThicknessTerm`]), not in the paper; 0 (the
-    /// default) leaves Eq. 6 as printed. Absent from stored options written before it: 0.
+    /// λ_thick, of the thickness term ([`crate::ThicknessTerm`]), not in the paper; 0 (here and
+    /// in [`LossWeights::paper`]) leaves Eq. 6 as printed, [`FitOptions::for_nets`] turns it on
+    /// for networks sampling at rest. Absent from stored options written before it: 0.
     #[serde(default)]
     pub thick: f64,
 }
@@ -179,11 +180,23 @@ impl std::fmt::Display for FitOptions {
 }
 
 impl FitOptions {
-    /// The default fit for latents of `nets`.
+    /// The default fit for latents of `nets`. For networks that sample their keypoints at rest
+    /// the thickness term is on (λ_thick = 1): there α keeps the keypoints' rest anchors, so it
+    /// can reshape parts but not move the whole body, and the term turned the elephant's
+    /// inside-out ears right while lowering its PMD by 14 % (docs/results.md, "A thickness term
+    /// for α"). For networks that sample posed keypoints it is off: there α moves the lookup
+    /// itself, and the term at 0.1 or 1 collapsed the elephant (PMD 5–8× no transfer).
     pub fn for_nets(nets: &NetsConfig) -> Self {
+        let thick = match nets.extractor.sampling {
+            SamplingFrame::Rest => 1.0,
+            SamplingFrame::Posed => 0.0,
+        };
         Self {
             refiner: RefinerConfig::for_nets(nets),
-            loss: LossWeights::default(),
+            loss: LossWeights {
+                thick,
+                ..LossWeights::default()
+            },
             steps: 200,
             batch: 2,
             lr: 1e-3,
@@ -219,6 +232,12 @@ mod tests {
         assert_eq!(
             options.to_string(),
             "200 steps of batch 2 at lr 1e-3, λ_lap 1 λ_edge 1 λ_reg 0.0005"
+        );
+        let mut rest = NetsConfig::small();
+        rest.extractor.sampling = SamplingFrame::Rest;
+        assert_eq!(
+            FitOptions::for_nets(&rest).to_string(),
+            "200 steps of batch 2 at lr 1e-3, λ_lap 1 λ_edge 1 λ_reg 0.0005 λ_thick 1"
         );
     }
 

@@ -14,10 +14,10 @@
 //!   tensors, decoding latents on a target.
 //! - [`RefineLoss`]: `λ_lap L_lap + λ_edge L_edge + λ_reg Σ_k (‖z_k − z′_k‖² + ‖h_k − h′_k‖²)`
 //!   with the cotangent Laplacian of the template as a differentiable sparse operation
-//!   ([`LaplacianOp`]), and optionally `λ_thick` times the [`ThicknessTerm`] (not in the
-//!   paper, off by default): the share of their rest thickness the pose squeezes out of the
-//!   template's thin parts, which Eq. 6's terms cannot see (an ear whose two sheets have
-//!   passed through each other keeps its edge lengths).
+//!   ([`LaplacianOp`]), and `λ_thick` times the [`ThicknessTerm`] (not in the paper; on in
+//!   [`FitOptions::for_nets`] for networks sampling at rest): the share of their rest
+//!   thickness the pose squeezes out of the template's thin parts, which Eq. 6's terms cannot
+//!   see (an ear whose two sheets have passed through each other keeps its edge lengths).
 //! - [`fit`] / [`Fitter`]: Adam on α's parameters only, seeded batches, checkpoints written
 //!   atomically from which a killed fit resumes to the same α bit for bit.
 //!

@@ -91,7 +91,8 @@ impl LossTerms<Tensor> {
 /// - `L_edge(V) = (1/#E) Σ_{i,j} |‖V_i − V_j‖ − ‖V̄_i − V̄_j‖|` over the unique edges of the
 ///   template (Eq. 12 sums; the mean keeps the term independent of the resolution).
 /// - `reg(Z, Z′) = Σ_k ‖z_k − z′_k‖² + ‖h_k − h′_k‖²`, summed over the keypoints as in Eq. 6.
-/// - `thick(V)`, not in the paper and off by default (λ_thick = 0): how far the pose squeezes
+/// - `thick(V)`, not in the paper (0 in [`LossWeights::default`], 1 in
+///   [`crate::FitOptions::for_nets`] for networks sampling at rest): how far the pose squeezes
 ///   the template's thin parts through themselves ([`ThicknessTerm`]); its pairs are only
 ///   searched for when λ_thick > 0.
 ///
