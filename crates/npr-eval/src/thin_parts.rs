@@ -7,8 +7,8 @@
 //! part thinner than [`THIN_PART`] in the template is paired at rest with the point of the
 //! opposite sheet its inward ray meets ([`opposite_points`]: a face and barycentric
 //! coordinates); in a pose, the pair is crossed when the vertex has gone past that face's plane,
-//! `(β_a V_a + β_b V_b + β_c V_c − V_i) · ((V_b − V_a) × (V_c − V_a)) ≤ 0`, where at rest it is
-//! positive. The count is of crossed pairs, one per paired vertex.
+//! its [`OppositePoint::signed_thickness`] `(β_a V_a + β_b V_b + β_c V_c − V_i) · n_f ≤ 0`, where
+//! at rest it is positive. The count is of crossed pairs, one per paired vertex.
 //!
 //! Inputs: the template `V̄  #V by 3`, `F  #F by 3`, in the frame [`THIN_PART`] is meant for
 //! (the unit cube); poses `V  #V by 3` with its face list. Output: crossed vertices per pose.
@@ -44,15 +44,10 @@ impl ThinPartCounter {
     /// face lists differ.
     pub fn count(&self, pose: &TriMesh) -> Result<usize> {
         crate::error::check_same_connectivity(pose, &self.template)?;
-        let (v, f) = (pose.positions(), pose.faces());
         Ok(self
             .pairs
             .iter()
-            .filter(|p| {
-                let [a, b, c] = f[p.face as usize].map(|i| v[i as usize]);
-                let across = p.barycentric[0] * a + p.barycentric[1] * b + p.barycentric[2] * c;
-                (across - v[p.vertex as usize]).dot((b - a).cross(c - a)) <= 0.0
-            })
+            .filter(|p| p.signed_thickness(pose.positions(), pose.faces()) <= 0.0)
             .count())
     }
 }

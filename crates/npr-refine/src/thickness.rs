@@ -35,15 +35,21 @@ const NORMAL_EPS: f64 = 1e-20;
 /// documentation).
 #[derive(Clone, Debug)]
 pub struct ThicknessTerm {
+    pairs: Pairs,
+    /// `#P` thickness at rest, computed by [`Pairs::thickness`] like the posed one, so the
+    /// term is exactly zero on the template.
+    rest: Tensor,
+}
+
+/// The pairs as index and weight tensors.
+#[derive(Clone, Debug)]
+struct Pairs {
     /// `#P` vertex indices.
     vertex: Tensor,
     /// `#P` indices of each corner of the opposite face.
     corners: [Tensor; 3],
     /// `#P by 1` barycentric coordinate of each corner.
     barycentric: [Tensor; 3],
-    /// `#P` thickness at rest, computed by [`ThicknessTerm::thickness`] itself.
-    rest: Tensor,
-    pairs: usize,
 }
 
 impl ThicknessTerm {
@@ -51,34 +57,53 @@ impl ThicknessTerm {
     /// tensors on `device`.
     pub fn new(template: &TriMesh, device: &Device) -> Result<Self> {
         let faces = template.faces();
-        let pairs = opposite_points(template, THIN_PART);
-        let vertex: Vec<u32> = pairs.iter().map(|p| p.vertex).collect();
+        let found = opposite_points(template, THIN_PART);
+        let vertex: Vec<u32> = found.iter().map(|p| p.vertex).collect();
         let corner = |k: usize| -> Result<Tensor> {
-            let c: Vec<u32> = pairs.iter().map(|p| faces[p.face as usize][k]).collect();
-            Ok(Tensor::from_vec(c, pairs.len(), device)?)
+            let c: Vec<u32> = found.iter().map(|p| faces[p.face as usize][k]).collect();
+            Ok(Tensor::from_vec(c, found.len(), device)?)
         };
         let weight = |k: usize| -> Result<Tensor> {
-            let w: Vec<f32> = pairs.iter().map(|p| p.barycentric[k] as f32).collect();
-            Ok(Tensor::from_vec(w, (pairs.len(), 1), device)?)
+            let w: Vec<f32> = found.iter().map(|p| p.barycentric[k] as f32).collect();
+            Ok(Tensor::from_vec(w, (found.len(), 1), device)?)
         };
-        let mut term = Self {
-            vertex: Tensor::from_vec(vertex, pairs.len(), device)?,
+        let pairs = Pairs {
+            vertex: Tensor::from_vec(vertex, found.len(), device)?,
             corners: [corner(0)?, corner(1)?, corner(2)?],
             barycentric: [weight(0)?, weight(1)?, weight(2)?],
-            rest: Tensor::zeros(pairs.len(), candle_core::DType::F32, device)?,
-            pairs: pairs.len(),
         };
-        term.rest = term.thickness(&positions_tensor(template.positions(), device)?)?;
-        Ok(term)
+        let rest = pairs.thickness(&positions_tensor(template.positions(), device)?)?;
+        Ok(Self { pairs, rest })
     }
 
     /// How many vertices are paired (0 on a template without thin parts).
     pub fn pair_count(&self) -> usize {
-        self.pairs
+        self.pairs.vertex.elem_count()
     }
 
     /// `s(V)  #P`: each pair's signed thickness in the pose `V  #V by 3`.
     pub fn thickness(&self, v: &Tensor) -> Result<Tensor> {
+        self.pairs.thickness(v)
+    }
+
+    /// The term in the pose `V  #V by 3`: a scalar tensor, exactly 0 at rest and 0 without
+    /// pairs.
+    pub fn penalty(&self, v: &Tensor) -> Result<Tensor> {
+        if self.pair_count() == 0 {
+            return Ok(Tensor::zeros((), candle_core::DType::F32, v.device())?);
+        }
+        let ratio = (self.thickness(v)? / &self.rest)?;
+        Ok(ratio
+            .affine(-1.0, KEPT_FRACTION)?
+            .relu()?
+            .sqr()?
+            .mean_all()?)
+    }
+}
+
+impl Pairs {
+    /// `s(V)  #P` (see [`ThicknessTerm::thickness`]).
+    fn thickness(&self, v: &Tensor) -> Result<Tensor> {
         let [a, b, c] = [0, 1, 2].map(|k| v.index_select(&self.corners[k], 0));
         let (a, b, c) = (a?, b?, c?);
         let across = ((a.broadcast_mul(&self.barycentric[0])?
@@ -94,20 +119,6 @@ impl ThicknessTerm {
         Ok((towards * normal)?
             .sum(1)?
             .broadcast_div(&length.squeeze(1)?)?)
-    }
-
-    /// The term in the pose `V  #V by 3`: a scalar tensor, exactly 0 at rest and 0 without
-    /// pairs.
-    pub fn penalty(&self, v: &Tensor) -> Result<Tensor> {
-        if self.pairs == 0 {
-            return Ok(Tensor::zeros((), candle_core::DType::F32, v.device())?);
-        }
-        let ratio = (self.thickness(v)? / &self.rest)?;
-        Ok(ratio
-            .affine(-1.0, KEPT_FRACTION)?
-            .relu()?
-            .sqr()?
-            .mean_all()?)
     }
 }
 

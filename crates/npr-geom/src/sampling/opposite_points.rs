@@ -46,6 +46,18 @@ pub struct OppositePoint {
     pub thickness: f64,
 }
 
+impl OppositePoint {
+    /// The pair's signed thickness at `positions` (`#V by 3`, the mesh's face list `faces`):
+    /// the distance from the vertex to the opposite face's plane along that face's unit normal,
+    /// positive at rest, ≤ 0 once the vertex has gone through the opposite sheet (0 for a
+    /// collapsed face, whose normal is undefined).
+    pub fn signed_thickness(&self, positions: &[DVec3], faces: &[[u32; 3]]) -> f64 {
+        let [a, b, c] = faces[self.face as usize].map(|i| positions[i as usize]);
+        let across = self.barycentric[0] * a + self.barycentric[1] * b + self.barycentric[2] * c;
+        (across - positions[self.vertex as usize]).dot((b - a).cross(c - a).normalize_or_zero())
+    }
+}
+
 /// The opposite points of every vertex of `mesh` within `max_thickness` (see the module
 /// documentation), through a BVH over its faces; vertices in parallel.
 pub fn opposite_points(mesh: &TriMesh, max_thickness: f64) -> Vec<OppositePoint> {

@@ -20,7 +20,8 @@ pub struct RefineSettings {
     pub lr: Option<f64>,
     /// λ_lap, λ_edge and λ_reg (`None`: the defaults).
     pub weights: Option<[f64; 3]>,
-    /// λ_thick, the thickness term's weight (`None`: the default, 0).
+    /// λ_thick, the thickness term's weight (`None`: [`FitOptions::for_nets`]'s, 1 for networks
+    /// sampling at rest and 0 for posed sampling).
     pub thick: Option<f64>,
     /// Seed of α's initialization and of each step's latents ([`FitOptions::seed`]).
     pub seed: u64,
