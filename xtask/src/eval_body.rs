@@ -70,6 +70,10 @@ pub struct EvalRunArgs {
     /// always trains without it.
     #[arg(long)]
     pub jacobian_loss: Option<f64>,
+    /// Decay of the moving average of the weights that evaluations and the saved models use (0:
+    /// the last step's weights; default: `TrainOptions::AVERAGE_DECAY`, 0.999).
+    #[arg(long)]
+    pub average_decay: Option<f64>,
     /// Network sizes, as `train-identity --config` names them (`small`, `small-posed`,
     /// `small-authors`, `paper` or a NetsConfig JSON file such as the ablations in
     /// assets/configs); each variant's training takes them with its own variant. Default: the
@@ -91,6 +95,7 @@ impl EvalRunArgs {
             jacobian: self.jacobian,
             anchor_jitter: self.anchor_jitter,
             jacobian_loss: self.jacobian_loss,
+            average_decay: self.average_decay,
             nets: self.config,
             fresh: self.fresh,
             device: self.device.device,

@@ -17,11 +17,11 @@ use npr_pipeline::{RunOptions, TrainOptions, TrainProgress, Trainer, Variant, de
 pub struct TrainArgs {
     /// The source identity's poses: a folder of OBJ files (see --template), a glTF/GLB with
     /// animation clips, or a .poseset(.gz) cache. Default: the embedded body in assets/body
-    /// (256 training poses, 128 of the main sampler and 128 of the wide one; 16 held-out poses,
+    /// (384 training poses, 128 of the main sampler and 256 of the wide one; 16 held-out poses,
     /// also evaluated on two other body identities, and 16 out-of-distribution poses).
     #[arg(long)]
     pub poses: Option<PathBuf>,
-    /// With the embedded default: train on this pose cache instead of its 256 training poses
+    /// With the embedded default: train on this pose cache instead of its 384 training poses
     /// (the same body template and topology, e.g. the reduced benchmark's 300 training poses,
     /// `target/body-benchmark-reduced/train.poseset`, or a mix of samplers written by `cargo
     /// xtask make-body-poses`), keeping its held-out, test and out-of-distribution sets.
@@ -75,6 +75,11 @@ pub struct TrainArgs {
     /// paper's vertex loss alone). Default: 1 for the Jacobian variant, 0 for the vertex one.
     #[arg(long)]
     pub jacobian_loss: Option<f64>,
+    /// Decay of an exponential moving average of the weights that evaluations and the saved
+    /// model use (0: the last step's weights). Default 0.999, which with its warm-up averages
+    /// about the last ninth of a run of up to 9000 steps.
+    #[arg(long)]
+    pub average_decay: Option<f64>,
     /// Seed of the initialization and the pose order (same seed, same model).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -174,6 +179,9 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
         jacobian_loss: args
             .jacobian_loss
             .unwrap_or(TrainOptions::small(args.variant).jacobian_loss),
+        average_decay: args
+            .average_decay
+            .unwrap_or(TrainOptions::small(args.variant).average_decay),
         ..TrainOptions::small(args.variant)
     };
     let out = args.out.clone().unwrap_or_else(|| {
@@ -220,7 +228,7 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
     println!("checkpoints: {}", out.join("checkpoints").display());
     if let Some(held_out) = data.held_out()? {
         let picture = out.join("transfer.png");
-        crate::pictures::transfer_grid(trainer.model(), &held_out, &picture)?;
+        crate::pictures::transfer_grid(&trainer.evaluated_model()?, &held_out, &picture)?;
         println!("pictures:    {}", picture.display());
     }
     Ok(out)

@@ -10,6 +10,9 @@
 //! Group `applier_large`: h of the small configuration on a torus of 84,872 faces, the size of
 //! the Sumner elephant (`cargo bench -p npr-nets --bench nets -- applier_large`).
 //!
+//! Group `parameter_average`: one update of the moving average of the default configuration's
+//! parameters ([`ParameterAverage`]).
+//!
 //! Prints each configuration's parameter count; with `NPR_NETS_PEER_DIR` set it also writes the
 //! weights and reference outputs that the PyTorch script checks itself against
 //! ([`dump_for_peer`]). With `NPR_NETS_CPU_TIME` set, criterion measures the CPU time of the
@@ -25,8 +28,8 @@ use npr_geom::ops::{FaceGradients, face_centroids};
 use npr_geom::primitives::torus;
 use npr_geom::{DVec3, UnitCubeTransform};
 use npr_nets::{
-    ExtractorPlan, FinalBlockKind, NetsConfig, PoseExtractor, PoseLatent, PoseNets, Tokens,
-    TransitionKind,
+    ExtractorPlan, FinalBlockKind, NetsConfig, ParameterAverage, PoseExtractor, PoseLatent,
+    PoseNets, Tokens, TransitionKind,
 };
 
 /// The allocator of the binaries that run the networks (npr, xtask), so the bench measures what
@@ -319,10 +322,25 @@ fn fox_blocks<M: Measurement>(c: &mut Criterion<M>) {
     group.finish();
 }
 
+/// One update of the moving average of every parameter of the CPU default configuration, the
+/// per-step cost `TrainOptions::average_decay` adds to training (`cargo bench -p npr-nets --bench
+/// nets -- parameter_average`).
+fn parameter_average<M: Measurement>(c: &mut Criterion<M>) {
+    let nets = PoseNets::new(NetsConfig::small_rest(), 0, &Device::Cpu).expect("builds");
+    print_parameters("small_rest", &nets);
+    let mut average = ParameterAverage::new(nets.varmap(), 0.999).expect("valid decay");
+    let mut group = c.benchmark_group("parameter_average");
+    group.bench_function("update/small_rest", |b| {
+        b.iter(|| average.update().unwrap())
+    });
+    group.finish();
+}
+
 fn run<M: Measurement>(mut c: Criterion<M>) {
     nets(&mut c);
     applier_large(&mut c);
     fox_blocks(&mut c);
+    parameter_average(&mut c);
     c.final_summary();
 }
 

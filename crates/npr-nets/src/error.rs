@@ -3,7 +3,10 @@
 //! Every variant names what was wrong (with expected and actual sizes or names) so the message
 //! can be shown to a user as it is.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
+
+use candle_core::Tensor;
 
 /// Result with [`NetsError`] as the default error.
 pub type Result<T, E = NetsError> = std::result::Result<T, E>;
@@ -194,6 +197,50 @@ pub struct TensorMismatch {
     pub unexpected: Vec<String>,
     /// `name: expected … found …` for every tensor of the wrong shape or dtype.
     pub mismatched: Vec<String>,
+}
+
+impl TensorMismatch {
+    /// How `stored` differs from `expected` (each name with a tensor of the shape and dtype it
+    /// must have); `None` when both hold the same names with the same shapes and dtypes.
+    pub(crate) fn between<'a>(
+        expected: impl IntoIterator<Item = (String, &'a Tensor)>,
+        stored: &BTreeMap<String, Tensor>,
+    ) -> Option<Self> {
+        let mut mismatch = Self::default();
+        let mut seen = std::collections::BTreeSet::new();
+        for (name, want) in expected {
+            match stored.get(&name) {
+                None => mismatch.missing.push(name.clone()),
+                Some(t) if t.shape() != want.shape() || t.dtype() != want.dtype() => {
+                    mismatch.mismatched.push(format!(
+                        "{name}: expected {:?} {:?}, found {:?} {:?}",
+                        want.dtype(),
+                        want.dims(),
+                        t.dtype(),
+                        t.dims()
+                    ))
+                }
+                Some(_) => {}
+            }
+            seen.insert(name);
+        }
+        mismatch.unexpected = stored
+            .keys()
+            .filter(|name| !seen.contains(*name))
+            .cloned()
+            .collect();
+        let same = mismatch.missing.is_empty()
+            && mismatch.unexpected.is_empty()
+            && mismatch.mismatched.is_empty();
+        (!same).then_some(mismatch)
+    }
+}
+
+/// The error of a parameter map whose lock a panicking thread left poisoned.
+pub(crate) fn poisoned_lock() -> NetsError {
+    NetsError::InvalidConfig(
+        "the parameter map's lock is poisoned (a thread panicked while holding it)".into(),
+    )
 }
 
 /// The first three entries of a list and how many more, so an error stays readable when a

@@ -20,8 +20,9 @@
 //!   (solve with npr-poisson) or vertex positions `#V by 3`.
 //! - [`PoseNets`]: both with one parameter map, seeded initialization and safetensors
 //!   checkpoints with the [`NetsConfig`] beside them as JSON.
-//! - For the code that trains them: [`Adam`] with saveable moments (exact resume); checkpoint
-//!   folders are written with npr-fs.
+//! - For the code that trains them: [`Adam`] with saveable moments (exact resume), and
+//!   [`ParameterAverage`], an exponential moving average of the parameters, saveable likewise;
+//!   checkpoint folders are written with npr-fs.
 //!
 //! ```
 //! use candle_core::Device;
@@ -63,6 +64,7 @@
 //! couple points and stays defined for the small sets of the last levels.
 
 mod applier;
+mod average;
 mod budget;
 mod config;
 mod device;
@@ -80,6 +82,7 @@ mod variant;
 pub mod layers;
 
 pub use applier::{LatentGradient, PoseApplier, QUERY_BLOCK};
+pub use average::ParameterAverage;
 pub use budget::check_fits;
 pub use config::{
     ApplierConfig, ExtractorConfig, ExtractorScales, FinalBlockKind, JacobianForm, NetsConfig,

@@ -1,7 +1,7 @@
 //! [`PoseNets`]: an extractor and an applier sharing one parameter map, with seeded
 //! initialization and safetensors checkpoints.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
@@ -95,6 +95,47 @@ impl PoseNets {
             .map_or(Device::Cpu, |v| v.device().clone())
     }
 
+    /// A copy of these networks with parameters of their own, set to `values` (every parameter
+    /// by name, e.g. [`crate::ParameterAverage::values`]); these networks are unchanged. Fails
+    /// with [`NetsError::CheckpointMismatch`] (naming `source`) unless `values` holds exactly
+    /// these networks' parameters with their shapes and dtypes.
+    pub fn with_parameters(
+        &self,
+        values: &BTreeMap<String, candle_core::Tensor>,
+        source: &Path,
+    ) -> Result<Self> {
+        let copy = Self::new(self.config, 0, &self.device())?;
+        copy.set_parameters(values, source)?;
+        Ok(copy)
+    }
+
+    /// Sets every parameter from `values` after checking that it holds exactly these
+    /// parameters ([`NetsError::CheckpointMismatch`] naming `source` otherwise, nothing set).
+    fn set_parameters(
+        &self,
+        values: &BTreeMap<String, candle_core::Tensor>,
+        source: &Path,
+    ) -> Result<()> {
+        let vars = self
+            .varmap
+            .data()
+            .lock()
+            .map_err(|_| crate::error::poisoned_lock())?;
+        let expected = vars
+            .iter()
+            .map(|(name, var)| (name.clone(), var.as_tensor()));
+        if let Some(tensors) = crate::TensorMismatch::between(expected, values) {
+            return Err(NetsError::CheckpointMismatch {
+                path: source.to_path_buf(),
+                tensors: Box::new(tensors),
+            });
+        }
+        for (name, t) in values {
+            vars[name].set(t)?;
+        }
+        Ok(())
+    }
+
     /// The JSON configuration file of a checkpoint at `weights`: the same path with extension
     /// `.json`.
     pub fn config_path(weights: &Path) -> PathBuf {
@@ -167,51 +208,7 @@ impl PoseNets {
             candle_core::safetensors::load(weights, device)?
                 .into_iter()
                 .collect();
-        let vars = nets
-            .varmap
-            .data()
-            .lock()
-            .map_err(|_| NetsError::InvalidConfig("parameter map lock poisoned".into()))?;
-        let expected: BTreeSet<&String> = vars.keys().collect();
-        let missing: Vec<String> = expected
-            .iter()
-            .filter(|n| !stored.contains_key(n.as_str()))
-            .map(|n| n.to_string())
-            .collect();
-        let unexpected: Vec<String> = stored
-            .keys()
-            .filter(|n| !vars.contains_key(n.as_str()))
-            .cloned()
-            .collect();
-        let mismatched: Vec<String> = stored
-            .iter()
-            .filter_map(|(name, t)| {
-                let var = vars.get(name)?;
-                (var.shape() != t.shape() || var.dtype() != t.dtype()).then(|| {
-                    format!(
-                        "{name}: expected {:?} {:?}, found {:?} {:?}",
-                        var.dtype(),
-                        var.dims(),
-                        t.dtype(),
-                        t.dims()
-                    )
-                })
-            })
-            .collect();
-        if !(missing.is_empty() && unexpected.is_empty() && mismatched.is_empty()) {
-            return Err(NetsError::CheckpointMismatch {
-                path: weights.to_path_buf(),
-                tensors: Box::new(crate::TensorMismatch {
-                    missing,
-                    unexpected,
-                    mismatched,
-                }),
-            });
-        }
-        for (name, t) in &stored {
-            vars[name].set(t)?;
-        }
-        drop(vars);
+        nets.set_parameters(&stored, weights)?;
         Ok(nets)
     }
 }

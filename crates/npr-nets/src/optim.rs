@@ -61,7 +61,10 @@ impl std::fmt::Debug for Adam {
 impl Adam {
     /// Zero moments for every variable of `varmap`.
     pub fn new(varmap: &VarMap, config: AdamConfig) -> Result<Self> {
-        let vars = varmap.data().lock().map_err(|_| poisoned())?;
+        let vars = varmap
+            .data()
+            .lock()
+            .map_err(|_| crate::error::poisoned_lock())?;
         let slots = vars
             .iter()
             .map(|(name, var)| {
@@ -129,51 +132,30 @@ impl Adam {
             None => return Ok(()),
         };
         crate::verify_tensors(path)?;
-        let mut stored = candle_core::safetensors::load(path, &device)?;
-        let (mut missing, mut mismatched) = (Vec::new(), Vec::new());
-        let mut restored = Vec::with_capacity(2 * self.slots.len());
-        for (name, slot) in &self.slots {
-            for (prefix, moment) in [("m", &slot.m), ("v", &slot.v)] {
-                let key = format!("{prefix}.{name}");
-                match stored.remove(&key) {
-                    None => missing.push(key),
-                    Some(t) if t.shape() != moment.shape() => mismatched.push(format!(
-                        "{key}: expected {:?}, found {:?}",
-                        moment.dims(),
-                        t.dims()
-                    )),
-                    Some(t) => restored.push(t),
-                }
-            }
-        }
-        let mut unexpected: Vec<String> = stored.into_keys().collect();
-        unexpected.sort();
-        if !(missing.is_empty() && mismatched.is_empty() && unexpected.is_empty()) {
+        let mut stored: BTreeMap<String, Tensor> = candle_core::safetensors::load(path, &device)?
+            .into_iter()
+            .collect();
+        let expected = self.slots.iter().flat_map(|(name, slot)| {
+            [("m", &slot.m), ("v", &slot.v)]
+                .map(|(prefix, moment)| (format!("{prefix}.{name}"), moment))
+        });
+        if let Some(tensors) = crate::TensorMismatch::between(expected, &stored) {
             // The optimizer state of other networks: the caller's checkpoint must be discarded.
             return Err(NetsError::MomentsMismatch {
                 path: path.to_path_buf(),
-                tensors: Box::new(crate::TensorMismatch {
-                    missing,
-                    unexpected,
-                    mismatched,
-                }),
+                tensors: Box::new(tensors),
             });
         }
-        let mut restored = restored.into_iter();
-        for slot in self.slots.values_mut() {
-            for moment in [&mut slot.m, &mut slot.v] {
-                *moment = restored.next().expect("one tensor per moment");
+        for (name, slot) in self.slots.iter_mut() {
+            for (prefix, moment) in [("m", &mut slot.m), ("v", &mut slot.v)] {
+                *moment = stored
+                    .remove(&format!("{prefix}.{name}"))
+                    .expect("checked present");
             }
         }
         self.steps = steps;
         Ok(())
     }
-}
-
-fn poisoned() -> NetsError {
-    NetsError::InvalidConfig(
-        "the parameter map's lock is poisoned (a thread panicked while holding it)".into(),
-    )
 }
 
 #[cfg(test)]

@@ -65,6 +65,16 @@ impl PoseModel {
         })
     }
 
+    /// This model with `nets` (of the same configuration, e.g. [`PoseNets::with_parameters`] of
+    /// its own) in place of its networks; the prepared source template is kept.
+    pub(crate) fn with_nets(&self, nets: PoseNets) -> Self {
+        debug_assert_eq!(nets.config(), self.nets.config());
+        Self {
+            nets,
+            ..self.clone()
+        }
+    }
+
     /// The networks.
     pub fn nets(&self) -> &PoseNets {
         &self.nets

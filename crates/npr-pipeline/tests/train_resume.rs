@@ -320,6 +320,45 @@ fn jacobian_loss_changes_training_and_resumes_bit_for_bit() {
     );
 }
 
+#[test]
+fn average_decay_changes_the_saved_model_and_resumes_bit_for_bit() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let opts = TrainOptions {
+        steps: 4,
+        average_decay: 0.0,
+        ..options(Variant::Jacobian)
+    };
+    let averaged = |average_decay| TrainOptions {
+        average_decay,
+        ..opts
+    };
+    let (plain_loss, averaged_loss) = assert_option_is_used_and_resumes(
+        &data,
+        root.path(),
+        (opts, averaged(TrainOptions::AVERAGE_DECAY), averaged(0.99)),
+        "average_decay",
+    );
+    // The average is only read: the optimizer steps the same weights on the same loss.
+    assert_eq!(plain_loss, averaged_loss);
+    let (plain, straight) = (
+        log(&root.path().join("plain")),
+        log(&root.path().join("straight")),
+    );
+    assert_eq!(plain[0].train_loss, straight[0].train_loss);
+    assert_ne!(
+        plain[0].eval.as_ref().unwrap().reconstruction.pmd,
+        straight[0].eval.as_ref().unwrap().reconstruction.pmd,
+        "evaluations read the averaged weights"
+    );
+    assert_refused(
+        &data,
+        root.path(),
+        &[averaged(1.0), averaged(-0.5), averaged(f64::NAN)],
+        "average_decay",
+    );
+}
+
 /// One run per output folder: a second trainer on a folder in use is refused with a message
 /// naming the holder, and the folder is free again once the first is gone.
 #[test]

@@ -110,6 +110,9 @@ pub struct Training {
     /// Weight of the per-face Jacobian term of the Jacobian variant's training (`None`:
     /// [`TrainOptions::small`]'s; the vertex variant always trains without it).
     pub jacobian_loss: Option<f64>,
+    /// Decay of the moving average of the weights that evaluations and the saved models use
+    /// (`None`: [`TrainOptions::small`]'s).
+    pub average_decay: Option<f64>,
     /// The networks (`None`: [`TrainOptions::small`]'s); the variant is set per training.
     pub nets: Option<NetsConfig>,
     /// Retrain and refit from scratch instead of resuming or reusing what the output folder
@@ -127,6 +130,7 @@ impl Default for Training {
             jacobian: None,
             anchor_jitter: 0.0,
             jacobian_loss: None,
+            average_decay: None,
             nets: None,
             fresh: false,
             device: DeviceChoice::Cpu,
@@ -150,6 +154,7 @@ impl Training {
                 Variant::Jacobian => self.jacobian_loss.unwrap_or(small.jacobian_loss),
                 Variant::Vertex => 0.0,
             },
+            average_decay: self.average_decay.unwrap_or(small.average_decay),
             ..small
         }
     }

@@ -1,12 +1,12 @@
 //! Checkpoints of a training run: `out/checkpoints/step-NNNNNNNN/` folders written atomically
-//! (networks, Adam's moments, `state.json`), the `latest` pointer, and the checks that make a
+//! (networks, Adam's moments, the parameter average when there is one, `state.json`), the `latest` pointer, and the checks that make a
 //! resumed run continue the same run or refuse.
 
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
 use npr_data::PoseSet;
-use npr_nets::{Adam, PoseNets};
+use npr_nets::{Adam, ParameterAverage, PoseNets};
 use serde::{Deserialize, Serialize};
 
 use super::TrainOptions;
@@ -56,15 +56,28 @@ impl DataFingerprint {
     }
 }
 
-/// Writes `out/checkpoints/step-NNNNNNNN/` (the networks, Adam's moments and `state`), points
-/// `out/checkpoints/latest` at it and keeps the two newest checkpoints.
-pub(super) fn save(out: &Path, nets: &PoseNets, adam: &Adam, state: &State) -> Result<()> {
+/// The parameter average's file in a checkpoint folder.
+pub(super) const AVERAGE_FILE: &str = "average.safetensors";
+
+/// Writes `out/checkpoints/step-NNNNNNNN/` (the networks, Adam's moments, the parameter average
+/// when there is one, and `state`), points `out/checkpoints/latest` at it and keeps the two
+/// newest checkpoints.
+pub(super) fn save(
+    out: &Path,
+    nets: &PoseNets,
+    adam: &Adam,
+    average: Option<&ParameterAverage>,
+    state: &State,
+) -> Result<()> {
     let root = out.join("checkpoints");
     std::fs::create_dir_all(&root).map_err(PipelineError::io(&root))?;
     let name = format!("step-{:08}", state.step);
     npr_fs::write_dir_atomically(&root.join(&name), |tmp| {
         nets.save(&tmp.join("nets.safetensors"))?;
         adam.save(&tmp.join("adam.safetensors"))?;
+        if let Some(average) = average {
+            average.save(&tmp.join(AVERAGE_FILE))?;
+        }
         write_json(&tmp.join("state.json"), state)
     })?;
     npr_fs::write_bytes_atomically(&root.join("latest"), name.as_bytes())?;
@@ -161,6 +174,11 @@ pub(super) fn check_resume(
             "jacobian_loss",
             s.jacobian_loss.to_string(),
             o.jacobian_loss.to_string(),
+        ),
+        (
+            "average_decay",
+            s.average_decay.to_string(),
+            o.average_decay.to_string(),
         ),
         ("adam", format!("{:?}", s.adam), format!("{:?}", o.adam)),
     ] {

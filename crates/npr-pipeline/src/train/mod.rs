@@ -17,7 +17,7 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use npr_data::TransferSet;
 use npr_fs::FolderLock;
-use npr_nets::{Adam, ExtractorPlan, PoseLatent, PoseNets, Tokens};
+use npr_nets::{Adam, ExtractorPlan, ParameterAverage, PoseLatent, PoseNets, Tokens};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -80,7 +80,8 @@ struct Example {
 
 /// Trains one identity's [`PoseModel`] into an output folder:
 ///
-/// - `out/checkpoints/step-NNNNNNNN/` (networks, optimizer moments, `state.json`) and
+/// - `out/checkpoints/step-NNNNNNNN/` (networks, optimizer moments, the parameter average when
+///   [`TrainOptions::average_decay`] is on, `state.json`) and
 ///   `out/checkpoints/latest` naming the newest; the two newest are kept;
 /// - `out/train-log.jsonl`: one [`LogLine`] per evaluation;
 /// - `out/model/`: the final [`PoseModel`] folder.
@@ -88,6 +89,8 @@ pub struct Trainer {
     options: TrainOptions,
     model: PoseModel,
     adam: Adam,
+    /// The moving average of the parameters, when [`TrainOptions::average_decay`] is on.
+    average: Option<ParameterAverage>,
     examples: Vec<Example>,
     /// `I − n nᵀ` of every source face at rest, `#F by 3 by 3`, when the Jacobian term is on.
     tangent_projectors: Option<Tensor>,
@@ -161,8 +164,14 @@ impl Trainer {
         };
         let model = PoseModel::new(nets, &template)?;
         let mut adam = Adam::new(model.nets().varmap(), options.adam)?;
+        let mut average = (options.average_decay > 0.0)
+            .then(|| ParameterAverage::new(model.nets().varmap(), options.average_decay))
+            .transpose()?;
         if let (Some(dir), Some(state)) = (&latest, &state) {
             adam.load(&dir.join("adam.safetensors"), state.step)?;
+            if let Some(average) = &mut average {
+                average.load(&dir.join(checkpoint::AVERAGE_FILE), state.step)?;
+            }
         }
         let with_jacobians = options.jacobian_loss > 0.0;
         let examples = train
@@ -187,6 +196,7 @@ impl Trainer {
             options,
             model,
             adam,
+            average,
             examples,
             tangent_projectors,
             eval,
@@ -205,9 +215,22 @@ impl Trainer {
         Ok(trainer)
     }
 
-    /// The model being trained.
+    /// The model being trained (its live parameters, the ones the optimizer steps).
     pub fn model(&self) -> &PoseModel {
         &self.model
+    }
+
+    /// The model evaluations report and the run saves: the live one, or with
+    /// [`TrainOptions::average_decay`] on, the same networks with the averaged parameters.
+    pub fn evaluated_model(&self) -> Result<PoseModel> {
+        Ok(match &self.average {
+            None => self.model.clone(),
+            Some(average) => self.model.with_nets(
+                self.model
+                    .nets()
+                    .with_parameters(average.values(), &self.out.join("checkpoints"))?,
+            ),
+        })
     }
 
     /// Steps done.
@@ -264,6 +287,9 @@ impl Trainer {
             return Err(diverged(value));
         }
         self.adam.step(&loss.backward()?, lr)?;
+        if let Some(average) = &mut self.average {
+            average.update()?;
+        }
         self.step += 1;
         self.loss_sum += value as f64;
         self.loss_count += 1;
@@ -364,7 +390,7 @@ impl Trainer {
         }
         let model_dir = self.out.join("model");
         if self.step == self.options.steps {
-            let mut model = self.model.clone();
+            let mut model = self.evaluated_model()?;
             model.set_provenance(serde_json::json!({
                 "trained_by": "npr-pipeline Trainer",
                 "steps": self.step,
@@ -394,9 +420,10 @@ impl Trainer {
 
     /// Evaluates (when there is held-out data), appends the log line and resets the running loss.
     fn log_line(&mut self) -> Result<LogLine> {
+        let model = self.evaluated_model()?;
         let evaluate = |set: &Option<EvalSet>| -> Result<Option<EvalReport>> {
             set.as_ref()
-                .map(|set| set.evaluate(&self.model, || {}))
+                .map(|set| set.evaluate(&model, || {}))
                 .transpose()
         };
         let eval = evaluate(&self.eval)?;
@@ -427,6 +454,7 @@ impl Trainer {
             &self.out,
             self.model.nets(),
             &self.adam,
+            self.average.as_ref(),
             &checkpoint::State {
                 format: STATE_FORMAT.into(),
                 step: self.step,

@@ -37,12 +37,18 @@ pub struct TrainOptions {
     /// smooths away local errors such as a face mirrored within a limb; this term sees each face.
     #[serde(default)]
     pub jacobian_loss: f64,
+    /// Decay of an exponential moving average of the parameters ([`npr_nets::ParameterAverage`];
+    /// 0: none). When on, every evaluation and the saved model use the averaged parameters,
+    /// while the optimizer keeps stepping the live ones.
+    #[serde(default)]
+    pub average_decay: f64,
 }
 
 impl TrainOptions {
     /// The project's CPU default configuration of `variant` ([`NetsConfig::small_rest`]), 6000
-    /// steps at 1e-3 decaying to 1e-4, batch 1, and for the Jacobian variant the per-face
-    /// Jacobian term at weight [`TrainOptions::JACOBIAN_LOSS`]. On the embedded body 6000 steps
+    /// steps at 1e-3 decaying to 1e-4, batch 1, the parameter average of
+    /// [`TrainOptions::AVERAGE_DECAY`], and for the Jacobian variant the per-face Jacobian term
+    /// at weight [`TrainOptions::JACOBIAN_LOSS`]. On the embedded body 6000 steps
     /// instead of 2000 cut held-out PMD by 34 % and out-of-distribution PMD by 20 % (two seeds;
     /// docs/results.md, "Training budget"), in under ten minutes on an idle 2-core CPU; the
     /// Jacobian term then cut both by more than half again ("The per-face Jacobian term").
@@ -60,6 +66,7 @@ impl TrainOptions {
                 Variant::Jacobian => Self::JACOBIAN_LOSS,
                 Variant::Vertex => 0.0,
             },
+            average_decay: Self::AVERAGE_DECAY,
         }
     }
 
@@ -69,6 +76,15 @@ impl TrainOptions {
     /// no transfer (0.3, 3 and 10: 0.67×, 0.59×, 0.55×), on cat → lion's held-out poses by 7 %
     /// (docs/results.md, "The term's weight across species").
     pub const JACOBIAN_LOSS: f64 = 1.0;
+
+    /// The default decay of the parameter average. With the warm-up of
+    /// [`npr_nets::ParameterAverage`] the decay is `(1 + t) / (10 + t)` until about step 8990, so in
+    /// the default's 6000 steps the average spans about the last ninth of the run whatever the
+    /// length. On the embedded body it lowers the held-out PMD by 16 % and the
+    /// out-of-distribution PMD by 10 % (three seeds, every seed lower on both); on the animals'
+    /// 400 steps it changes the held-out PMD by −0.4 % to +4 % (docs/results.md, "Averaged
+    /// weights").
+    pub const AVERAGE_DECAY: f64 = 0.999;
 
     /// The learning rate of `step` (0-based).
     pub fn lr_at(&self, step: u64) -> f64 {
@@ -107,6 +123,16 @@ impl TrainOptions {
                     "{}: the {} variant predicts no Jacobians; use 0, or train the jacobian \
                      variant",
                     self.jacobian_loss, self.config.variant
+                ),
+            );
+        }
+        if !(0.0..1.0).contains(&self.average_decay) {
+            return bad(
+                "average_decay",
+                format!(
+                    "{}: use 0 (no average) or a decay below 1 such as 0.999 (about the last \
+                     1000 steps)",
+                    self.average_decay
                 ),
             );
         }
