@@ -1,6 +1,5 @@
-//! An exponential moving average of a parameter map (Polyak–Ruppert averaging as
-//! `tf.train.ExponentialMovingAverage` and most diffusion trainers keep it), saveable so a
-//! resumed run continues bit for bit.
+//! An exponential moving average of a parameter map (as `tf.train.ExponentialMovingAverage`
+//! and most diffusion trainers keep one), saveable so a resumed run continues bit for bit.
 //!
 //! Training g and h on one pose per step leaves the weights wherever the last steps pushed them:
 //! on the embedded body two evaluations 200 steps apart near the end of a 6000-step run differ by
@@ -16,9 +15,10 @@ use candle_nn::VarMap;
 use crate::{NetsError, Result};
 
 /// A shadow copy of every parameter of a [`VarMap`], moved after each optimizer step toward the
-/// live values: `shadow ← d · shadow + (1 − d) · value`, with `d = min(decay, (1 + t) / (10 + t))`
-/// at the `t`-th update (0-based), so the first updates follow the weights closely instead of
-/// keeping the initialization for `1 / (1 − decay)` steps.
+/// live values: `shadow ← d · shadow + (1 − d) · value`, with
+/// `d = min(decay, (1 + t) / (10 + t))` at the `t`-th update (0-based), so the first updates
+/// follow the weights closely instead of keeping the initialization for `1 / (1 − decay)` steps;
+/// until the warm-up term reaches `decay` the average spans about the last ninth of the updates.
 pub struct ParameterAverage {
     decay: f64,
     vars: BTreeMap<String, Var>,
@@ -42,8 +42,8 @@ impl ParameterAverage {
     pub fn new(varmap: &VarMap, decay: f64) -> Result<Self> {
         if !(0.0..1.0).contains(&decay) {
             return Err(NetsError::InvalidConfig(format!(
-                "parameter average decay {decay}: use a value in [0, 1) such as 0.999 (an \
-                 average over about 1000 steps)"
+                "parameter average decay {decay}: use a value in [0, 1) such as 0.999 (at most \
+                 about the last 1000 steps; the last ninth of a shorter run)"
             )));
         }
         let vars: BTreeMap<String, Var> = varmap
@@ -63,11 +63,6 @@ impl ParameterAverage {
             shadow,
             updates: 0,
         })
-    }
-
-    /// The decay asked for.
-    pub fn decay(&self) -> f64 {
-        self.decay
     }
 
     /// Updates made so far.
@@ -112,9 +107,10 @@ impl ParameterAverage {
 
     /// Restores values saved by [`ParameterAverage::save`] and the update count; every
     /// parameter must be present with its shape and nothing else stored, or the error is
-    /// [`NetsError::MomentsMismatch`] (the average of other networks) and nothing changes.
+    /// [`NetsError::AverageMismatch`] (the average of other networks) and nothing changes.
     pub fn load(&mut self, path: &Path, updates: u64) -> Result<()> {
         let Some(device) = self.vars.values().next().map(|v| v.device().clone()) else {
+            self.updates = updates;
             return Ok(());
         };
         crate::verify_tensors(path)?;
@@ -123,7 +119,7 @@ impl ParameterAverage {
             .collect();
         let expected = self.shadow.iter().map(|(name, t)| (name.clone(), t));
         if let Some(tensors) = crate::TensorMismatch::between(expected, &stored) {
-            return Err(NetsError::MomentsMismatch {
+            return Err(NetsError::AverageMismatch {
                 path: path.to_path_buf(),
                 tensors: Box::new(tensors),
             });
@@ -233,7 +229,8 @@ mod tests {
             .unwrap();
         let mut average = ParameterAverage::new(&other, 0.9).unwrap();
         let err = average.load(&path, 3).unwrap_err();
-        assert!(matches!(err, NetsError::MomentsMismatch { .. }), "{err}");
+        assert!(matches!(err, NetsError::AverageMismatch { .. }), "{err}");
+        assert!(err.to_string().contains("--fresh"), "{err}");
         assert_eq!(average.updates(), 0);
     }
 

@@ -3,7 +3,7 @@
 //! Every variant names what was wrong (with expected and actual sizes or names) so the message
 //! can be shown to a user as it is.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
 use candle_core::Tensor;
@@ -171,6 +171,35 @@ pub enum NetsError {
         /// What differs (boxed: the error stays small on the happy path).
         tensors: Box<TensorMismatch>,
     },
+    /// A stored parameter average does not match the parameters of the networks being trained.
+    #[error(
+        "{}: the parameter average does not match the networks being trained: missing {}, \
+         unexpected {}, wrong shape or dtype {}; the checkpoint holds another run's state, pass \
+         --fresh to start over",
+        path.display(),
+        brief(&tensors.missing),
+        brief(&tensors.unexpected),
+        brief(&tensors.mismatched)
+    )]
+    AverageMismatch {
+        /// The safetensors file.
+        path: PathBuf,
+        /// What differs, by parameter name.
+        tensors: Box<TensorMismatch>,
+    },
+    /// Parameter values handed to [`crate::PoseNets::with_parameters`] are not those of the
+    /// networks.
+    #[error(
+        "the parameter values are not those of these networks: missing {}, unexpected {}, wrong \
+         shape or dtype {}; pass the values of networks of the same configuration",
+        brief(&tensors.missing),
+        brief(&tensors.unexpected),
+        brief(&tensors.mismatched)
+    )]
+    ParametersMismatch {
+        /// What differs, by parameter name.
+        tensors: Box<TensorMismatch>,
+    },
     /// Stored optimizer moments do not match the parameters of the networks being trained.
     #[error(
         "{}: the optimizer moments do not match the networks being trained: missing {}, \
@@ -201,13 +230,14 @@ pub struct TensorMismatch {
 
 impl TensorMismatch {
     /// How `stored` differs from `expected` (each name with a tensor of the shape and dtype it
-    /// must have); `None` when both hold the same names with the same shapes and dtypes.
+    /// must have), every list sorted by name; `None` when both hold the same names with the same
+    /// shapes and dtypes.
     pub(crate) fn between<'a>(
         expected: impl IntoIterator<Item = (String, &'a Tensor)>,
         stored: &BTreeMap<String, Tensor>,
     ) -> Option<Self> {
         let mut mismatch = Self::default();
-        let mut seen = std::collections::BTreeSet::new();
+        let mut seen = BTreeSet::new();
         for (name, want) in expected {
             match stored.get(&name) {
                 None => mismatch.missing.push(name.clone()),
@@ -229,6 +259,10 @@ impl TensorMismatch {
             .filter(|name| !seen.contains(*name))
             .cloned()
             .collect();
+        // `expected` may come from a hash map: sorted, an error names the same tensors first
+        // on every run.
+        mismatch.missing.sort();
+        mismatch.mismatched.sort();
         let same = mismatch.missing.is_empty()
             && mismatch.unexpected.is_empty()
             && mismatch.mismatched.is_empty();

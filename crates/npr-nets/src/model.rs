@@ -97,25 +97,23 @@ impl PoseNets {
 
     /// A copy of these networks with parameters of their own, set to `values` (every parameter
     /// by name, e.g. [`crate::ParameterAverage::values`]); these networks are unchanged. Fails
-    /// with [`NetsError::CheckpointMismatch`] (naming `source`) unless `values` holds exactly
-    /// these networks' parameters with their shapes and dtypes.
-    pub fn with_parameters(
-        &self,
-        values: &BTreeMap<String, candle_core::Tensor>,
-        source: &Path,
-    ) -> Result<Self> {
+    /// with [`NetsError::ParametersMismatch`] unless `values` holds exactly these networks'
+    /// parameters with their shapes and dtypes.
+    pub fn with_parameters(&self, values: &BTreeMap<String, candle_core::Tensor>) -> Result<Self> {
         let copy = Self::new(self.config, 0, &self.device())?;
-        copy.set_parameters(values, source)?;
-        Ok(copy)
+        copy.set_parameters(values)?.map_or(Ok(copy), |tensors| {
+            Err(NetsError::ParametersMismatch {
+                tensors: Box::new(tensors),
+            })
+        })
     }
 
-    /// Sets every parameter from `values` after checking that it holds exactly these
-    /// parameters ([`NetsError::CheckpointMismatch`] naming `source` otherwise, nothing set).
+    /// Sets every parameter from `values` when it holds exactly these parameters; otherwise
+    /// sets nothing and returns how they differ.
     fn set_parameters(
         &self,
         values: &BTreeMap<String, candle_core::Tensor>,
-        source: &Path,
-    ) -> Result<()> {
+    ) -> Result<Option<crate::TensorMismatch>> {
         let vars = self
             .varmap
             .data()
@@ -125,15 +123,12 @@ impl PoseNets {
             .iter()
             .map(|(name, var)| (name.clone(), var.as_tensor()));
         if let Some(tensors) = crate::TensorMismatch::between(expected, values) {
-            return Err(NetsError::CheckpointMismatch {
-                path: source.to_path_buf(),
-                tensors: Box::new(tensors),
-            });
+            return Ok(Some(tensors));
         }
         for (name, t) in values {
             vars[name].set(t)?;
         }
-        Ok(())
+        Ok(None)
     }
 
     /// The JSON configuration file of a checkpoint at `weights`: the same path with extension
@@ -208,7 +203,12 @@ impl PoseNets {
             candle_core::safetensors::load(weights, device)?
                 .into_iter()
                 .collect();
-        nets.set_parameters(&stored, weights)?;
-        Ok(nets)
+        match nets.set_parameters(&stored)? {
+            None => Ok(nets),
+            Some(tensors) => Err(NetsError::CheckpointMismatch {
+                path: weights.to_path_buf(),
+                tensors: Box::new(tensors),
+            }),
+        }
     }
 }

@@ -124,7 +124,7 @@ impl Adam {
     }
 
     /// Restores moments saved by [`Adam::save`] and the step count; every parameter must be
-    /// present with its shape and nothing else may be stored, or the error is
+    /// present with its shape and dtype and nothing else may be stored, or the error is
     /// [`NetsError::MomentsMismatch`] (the state of other networks) and nothing changes.
     pub fn load(&mut self, path: &Path, steps: u64) -> Result<()> {
         let device = match self.slots.values().next() {

@@ -315,7 +315,56 @@ fn checkpoint_mismatch_is_reported() {
                     .any(|m| m.starts_with("applier.input.weight")),
                 "{mismatched:?}"
             );
+            // Sorted, so the message names the same tensors first on every run.
+            assert!(missing.is_sorted() && mismatched.is_sorted());
         }
+        other => panic!("expected a mismatch, got {other:?}"),
+    }
+}
+
+/// `with_parameters` gives networks of their own holding the values passed (the original keeps
+/// its own), and refuses values of other networks.
+#[test]
+fn with_parameters_copies_into_networks_of_their_own() {
+    let nets = PoseNets::new(NetsConfig::small(), 13, &Device::Cpu).unwrap();
+    let other = PoseNets::new(NetsConfig::small(), 14, &Device::Cpu).unwrap();
+    let values: std::collections::BTreeMap<String, Tensor> = other
+        .varmap()
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(name, var)| (name.clone(), var.as_tensor().copy().unwrap()))
+        .collect();
+    let copy = nets.with_parameters(&values).unwrap();
+    let entries = |n: &PoseNets, name: &str| {
+        n.varmap().data().lock().unwrap()[name]
+            .as_tensor()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
+    let name = "extractor.embed.weight";
+    assert_eq!(
+        entries(&copy, name),
+        values[name]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    );
+    assert_ne!(entries(&nets, name), entries(&copy, name));
+    // Setting the copy leaves the original alone (no shared storage).
+    let before = entries(&nets, name);
+    let var = copy.varmap().data().lock().unwrap()[name].clone();
+    var.set(&var.as_tensor().zeros_like().unwrap()).unwrap();
+    assert_eq!(entries(&nets, name), before);
+
+    let mut wrong = values.clone();
+    wrong.remove(name);
+    match nets.with_parameters(&wrong) {
+        Err(NetsError::ParametersMismatch { tensors }) => assert_eq!(tensors.missing, [name]),
         other => panic!("expected a mismatch, got {other:?}"),
     }
 }

@@ -1,6 +1,6 @@
 //! Checkpoints of a training run: `out/checkpoints/step-NNNNNNNN/` folders written atomically
-//! (networks, Adam's moments, the parameter average when there is one, `state.json`), the `latest` pointer, and the checks that make a
-//! resumed run continue the same run or refuse.
+//! (networks, Adam's moments, the parameter average when there is one, `state.json`), the
+//! `latest` pointer, and the checks that make a resumed run continue the same run or refuse.
 
 use std::path::{Path, PathBuf};
 

@@ -225,11 +225,9 @@ impl Trainer {
     pub fn evaluated_model(&self) -> Result<PoseModel> {
         Ok(match &self.average {
             None => self.model.clone(),
-            Some(average) => self.model.with_nets(
-                self.model
-                    .nets()
-                    .with_parameters(average.values(), &self.out.join("checkpoints"))?,
-            ),
+            Some(average) => self
+                .model
+                .with_nets(self.model.nets().with_parameters(average.values())?),
         })
     }
 
@@ -420,11 +418,16 @@ impl Trainer {
 
     /// Evaluates (when there is held-out data), appends the log line and resets the running loss.
     fn log_line(&mut self) -> Result<LogLine> {
-        let model = self.evaluated_model()?;
+        // Built once for both sets, and not at all when there is nothing to evaluate.
+        let model = match (&self.eval, &self.ood_eval) {
+            (None, None) => None,
+            _ => Some(self.evaluated_model()?),
+        };
         let evaluate = |set: &Option<EvalSet>| -> Result<Option<EvalReport>> {
-            set.as_ref()
-                .map(|set| set.evaluate(&model, || {}))
-                .transpose()
+            match (set, &model) {
+                (Some(set), Some(model)) => Ok(Some(set.evaluate(model, || {})?)),
+                _ => Ok(None),
+            }
         };
         let eval = evaluate(&self.eval)?;
         let out_of_distribution = evaluate(&self.ood_eval)?;

@@ -78,12 +78,12 @@ impl TrainOptions {
     pub const JACOBIAN_LOSS: f64 = 1.0;
 
     /// The default decay of the parameter average. With the warm-up of
-    /// [`npr_nets::ParameterAverage`] the decay is `(1 + t) / (10 + t)` until about step 8990, so in
-    /// the default's 6000 steps the average spans about the last ninth of the run whatever the
-    /// length. On the embedded body it lowers the held-out PMD by 16 % and the
-    /// out-of-distribution PMD by 10 % (three seeds, every seed lower on both); on the animals'
-    /// 400 steps it changes the held-out PMD by −0.4 % to +4 % (docs/results.md, "Averaged
-    /// weights").
+    /// [`npr_nets::ParameterAverage`] the decay is `(1 + t) / (10 + t)` until about step 8990,
+    /// so in any run shorter than that (the default's 6000 steps, the animals' 400) the average
+    /// spans about the last ninth of the run. On the embedded body it lowers the held-out PMD by
+    /// 16 % and the out-of-distribution PMD by 10 % (three seeds, every seed lower on both); on
+    /// the animals' 400 steps it changes the held-out PMD by −0.4 % to +4 % (docs/results.md,
+    /// "Averaged weights").
     pub const AVERAGE_DECAY: f64 = 0.999;
 
     /// The learning rate of `step` (0-based).
@@ -130,8 +130,8 @@ impl TrainOptions {
             return bad(
                 "average_decay",
                 format!(
-                    "{}: use 0 (no average) or a decay below 1 such as 0.999 (about the last \
-                     1000 steps)",
+                    "{}: use 0 (no average) or a decay below 1 such as 0.999 (at most about \
+                     the last 1000 steps; the last ninth of a shorter run)",
                     self.average_decay
                 ),
             );
