@@ -137,6 +137,34 @@ fn killed_run_resumes_bit_for_bit() {
     assert_eq!(kept, ["step-00000004", "step-00000006"]);
 }
 
+/// Rerunning a finished run takes no step and reports the evaluation it ended with.
+#[test]
+fn a_finished_run_rerun_reports_its_last_evaluation() {
+    let data = data();
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("run");
+    let opts = TrainOptions {
+        steps: 3,
+        ..options(Variant::Jacobian)
+    };
+    let first = Trainer::new(&data, opts, &out, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN, |_| {})
+        .unwrap();
+    let again = Trainer::new(&data, opts, &out, false, &Device::Cpu)
+        .unwrap()
+        .run(&RUN, |_| {})
+        .unwrap();
+    assert_eq!((again.resumed_from, again.steps), (3, 3));
+    let (a, b) = (first.last.unwrap(), again.last.unwrap());
+    assert_eq!(a.step, 3);
+    assert_eq!(
+        serde_json::to_value(&a).unwrap(),
+        serde_json::to_value(&b).unwrap()
+    );
+    assert_eq!(log(&out).len(), 2, "no line appended");
+}
+
 #[test]
 fn resuming_with_other_options_is_refused() {
     let data = data();

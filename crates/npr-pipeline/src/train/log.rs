@@ -67,6 +67,20 @@ pub(super) fn truncate(path: &Path, step: u64) -> Result<()> {
     Ok(npr_fs::write_bytes_atomically(path, kept.as_bytes())?)
 }
 
+/// The last complete line of the log at `path`, if any.
+pub(super) fn last(path: &Path) -> Result<Option<LogLine>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(path).map_err(PipelineError::io(path))?;
+    let complete = text.rfind('\n').map_or("", |end| &text[..=end]);
+    complete
+        .lines()
+        .rfind(|l| !l.trim().is_empty())
+        .map(|line| serde_json::from_str(line).map_err(PipelineError::json(path)))
+        .transpose()
+}
+
 /// One evaluation as a line of text (PMD ×10⁻³ in unit-cube frames).
 pub fn describe(line: &LogLine) -> String {
     let mut s = format!(

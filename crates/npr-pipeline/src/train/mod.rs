@@ -61,7 +61,8 @@ pub struct TrainSummary {
     pub resumed_from: u64,
     /// Steps done at the end.
     pub steps: u64,
-    /// The last log line.
+    /// The last log line: this run's last evaluation, or, when the run starts at a step already
+    /// evaluated (a finished run rerun), that evaluation from the log.
     pub last: Option<LogLine>,
     /// Where the final model was written.
     pub model_dir: PathBuf,
@@ -365,7 +366,8 @@ impl Trainer {
         mut progress: impl FnMut(TrainProgress<'_>),
     ) -> Result<TrainSummary> {
         let until = until.min(self.options.steps);
-        let mut last = None;
+        // A run resumed at an evaluated step (a finished run rerun) reports that evaluation.
+        let mut last = log::last(&self.log_path())?.filter(|line| line.step == self.step);
         while self.step < until {
             let t = Instant::now();
             let loss = self.train_step()?;
