@@ -228,7 +228,7 @@ pub fn train_identity(args: &TrainArgs, default_root: &Path) -> Result<PathBuf> 
     println!("checkpoints: {}", out.join("checkpoints").display());
     if let Some(held_out) = data.held_out()? {
         let picture = out.join("transfer.png");
-        crate::pictures::transfer_grid(&trainer.evaluated_model()?, &held_out, &picture)?;
+        crate::pictures::transfer_grid(&*trainer.evaluated_model()?, &held_out, &picture)?;
         println!("pictures:    {}", picture.display());
     }
     Ok(out)

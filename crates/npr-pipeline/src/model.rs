@@ -71,7 +71,9 @@ impl PoseModel {
         debug_assert_eq!(nets.config(), self.nets.config());
         Self {
             nets,
-            ..self.clone()
+            source: self.source.clone(),
+            source_grads: self.source_grads.clone(),
+            provenance: self.provenance.clone(),
         }
     }
 

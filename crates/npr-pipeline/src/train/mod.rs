@@ -11,6 +11,7 @@ mod checkpoint;
 mod log;
 mod options;
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -221,14 +222,15 @@ impl Trainer {
         &self.model
     }
 
-    /// The model evaluations report and the run saves: the live one, or with
+    /// The model evaluations report and the run saves: the live one (borrowed), or with
     /// [`TrainOptions::average_decay`] on, the same networks with the averaged parameters.
-    pub fn evaluated_model(&self) -> Result<PoseModel> {
+    pub fn evaluated_model(&self) -> Result<Cow<'_, PoseModel>> {
         Ok(match &self.average {
-            None => self.model.clone(),
-            Some(average) => self
-                .model
-                .with_nets(self.model.nets().with_parameters(average.values())?),
+            None => Cow::Borrowed(&self.model),
+            Some(average) => Cow::Owned(
+                self.model
+                    .with_nets(self.model.nets().with_parameters(average.values())?),
+            ),
         })
     }
 
@@ -390,7 +392,7 @@ impl Trainer {
         }
         let model_dir = self.out.join("model");
         if self.step == self.options.steps {
-            let mut model = self.evaluated_model()?;
+            let mut model = self.evaluated_model()?.into_owned();
             model.set_provenance(serde_json::json!({
                 "trained_by": "npr-pipeline Trainer",
                 "steps": self.step,
