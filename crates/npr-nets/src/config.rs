@@ -323,14 +323,20 @@ impl NetsConfig {
     }
 
     /// The project's CPU default: [`NetsConfig::small`]'s widths with K = 100 keypoints (from
-    /// 400 mid-level points) sampled at rest ([`SamplingFrame::Rest`]). On the embedded body,
-    /// same 800 steps and seed, it lowers held-out PMD by 30 % and out-of-distribution PMD by
-    /// 69 % against `small` (docs/results.md, "Generalization").
+    /// 400 mid-level points) sampled at rest ([`SamplingFrame::Rest`]) and h's cross-attention
+    /// and head at width 96 instead of 64. On the embedded body, same 800 steps and seed, K =
+    /// 100 at rest lowers held-out PMD by 30 % and out-of-distribution PMD by 69 % against
+    /// `small` (docs/results.md, "Generalization"); at the default's 6000 steps the wider h
+    /// lowers held-out PMD by 17–25 % and out-of-distribution PMD by 1–16 % (three seeds) for
+    /// about a fifth more training time on two threads ("The out-of-distribution ratio is a
+    /// fitting ratio"). A wider latent or g bought nothing there.
     pub fn small_rest() -> Self {
         let mut config = Self::small();
         config.extractor.keypoints = 100;
         config.extractor.mid_points = 400;
         config.extractor.sampling = SamplingFrame::Rest;
+        config.applier.width = 96;
+        config.applier.head_width = 96;
         config
     }
 
@@ -567,7 +573,12 @@ mod tests {
             let path = dir.join(format!("ablation-{name}.json"));
             path.to_str().unwrap().parse::<NetsConfig>().unwrap()
         };
-        let small = NetsConfig::small_rest();
+        // The ablation of the authors' blocks (docs/results.md) was measured with the 64-wide h
+        // that `small_rest` had until 2026-12-25; the files keep those sizes so its commands
+        // reproduce it.
+        let mut small = NetsConfig::small_rest();
+        small.applier.width = 64;
+        small.applier.head_width = 64;
         let with = |change: fn(&mut ExtractorConfig)| {
             let mut config = small;
             change(&mut config.extractor);
