@@ -14,30 +14,15 @@ no-transfer PMD. Needs numpy.
 """
 
 import argparse
-import gzip
 import pathlib
-import struct
 import subprocess
 import tempfile
 
 import numpy as np
 
+from pose_cache import read_cache
+
 ASSETS = pathlib.Path("assets/body")
-
-
-def read_cache(path):
-    """Template and poses of an npr pose cache (crates/npr-data/src/cache.rs)."""
-    data = path.read_bytes()
-    if path.suffix == ".gz":
-        data = gzip.decompress(data)
-    if data[:8] != b"NPRPOSE\0":
-        raise SystemExit(f"{path}: not an npr pose cache")
-    nv, nf, n, name_bytes = struct.unpack_from("<QQQQ", data, 16)
-    offset = 80 + name_bytes + 12 * nf
-    template = np.frombuffer(data, "<f8", 3 * nv, offset).reshape(nv, 3)
-    offset += 24 * nv
-    poses = np.frombuffer(data, "<f8", 3 * nv * n, offset).reshape(n, nv, 3)
-    return template, poses
 
 
 def read_obj(path):
@@ -60,7 +45,7 @@ def main():
     parser.add_argument("--main", type=int, default=128, help="main-sampler poses first in train")
     args = parser.parse_args()
 
-    template, train = read_cache(ASSETS / "train.poseset.gz")
+    template, _ = read_cache(ASSETS / "train.poseset.gz")
     # The unit-cube frame: the template's largest bounding-box extent becomes 1.
     scale = 1.0 / float((template.max(0) - template.min(0)).max())
     rows = []

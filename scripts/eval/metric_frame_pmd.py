@@ -11,24 +11,18 @@ not run by CI:
 
     python scripts/eval/metric_frame_pmd.py target/body-benchmark-reduced target/eval-body/results.json
 
-The identity files are npr's .poseset caches (crates/npr-data/src/cache.rs: an 80-byte header
-with #V, #F and the name block's length at offsets 16, 24 and 40, then the names, the faces as
-u32 and the template as f64).
+The identity files are npr's .poseset caches, read by pose_cache.py beside this script.
 """
 import json
-import struct
 import sys
 
 import numpy as np
 
+from pose_cache import read_cache
+
 
 def extent_metres(path):
-    data = open(path, "rb").read()
-    if data[:8] != b"NPRPOSE\0":
-        sys.exit(f"{path}: not an npr pose cache (no NPRPOSE magic); give the benchmark folder")
-    vertices, faces, _poses, names = struct.unpack_from("<QQQQ", data, 16)
-    offset = 80 + names + 12 * faces
-    v = np.frombuffer(data, dtype="<f8", count=3 * vertices, offset=offset).reshape(-1, 3)
+    v, _ = read_cache(path, "; give the benchmark folder")
     return (v.max(0) - v.min(0)).max() / 10.0
 
 

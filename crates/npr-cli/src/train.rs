@@ -41,9 +41,9 @@ pub struct TrainArgs {
     pub variant: Variant,
     /// Network sizes: `small` (the CPU default: K = 100 keypoints sampled at rest, h at width
     /// 96; trains on a laptop CPU in minutes), `small-posed` (small widths with h at 64, K = 48
-    /// sampled on the pose as in the paper: the configuration before 2026-12-16), `small-authors` (small-posed with the
-    /// authors' blocks in g and K = 100), `paper` (the authors' sizes; GPU-scale) or a JSON file
-    /// holding an npr-nets NetsConfig.
+    /// sampled on the pose as in the paper: the configuration before 2026-12-16),
+    /// `small-authors` (small-posed with the authors' blocks in g and K = 100), `paper` (the
+    /// authors' sizes; GPU-scale) or a JSON file holding an npr-nets NetsConfig.
     #[arg(long, default_value = "small")]
     pub config: String,
     /// Where g samples its keypoints and h looks them up: `posed` (the paper's) or `rest` (on

@@ -328,8 +328,8 @@ impl NetsConfig {
     /// 100 at rest lowers held-out PMD by 30 % and out-of-distribution PMD by 69 % against
     /// `small` (docs/results.md, "Generalization"); at the default's 6000 steps the wider h
     /// lowers held-out PMD by 17–25 % and out-of-distribution PMD by 1–16 % (three seeds) for
-    /// about a fifth more training time on two threads ("The out-of-distribution ratio is a
-    /// fitting ratio"). A wider latent or g bought nothing there.
+    /// 1.2–1.4× the training time on two threads (1.37× on the default's own run: "The
+    /// out-of-distribution ratio is a fitting ratio"). A wider latent or g bought nothing there.
     pub fn small_rest() -> Self {
         let mut config = Self::small();
         config.extractor.keypoints = 100;
